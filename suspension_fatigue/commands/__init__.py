@@ -1,0 +1,1 @@
+"""Subcommands of ``suspension-fatigue``; one module each (see :mod:`suspension_fatigue.cli`)."""
