@@ -29,11 +29,26 @@ def _load_commands():
     for info in pkgutil.iter_modules(commands.__path__):
         if info.name.startswith('_'):
             continue
-        mod = importlib.import_module(f'{commands.__name__}.{info.name}')
+        try:
+            mod = importlib.import_module(f'{commands.__name__}.{info.name}')
+        except Exception as exc:  # noqa: BLE001 - one broken subcommand must not hide the rest
+            mod = _broken_command(info.name, exc)
         if hasattr(mod, 'NAME') and hasattr(mod, 'run'):
             mods.append(mod)
     mods.sort(key=lambda m: (getattr(m, 'ORDER', 100), m.NAME))
     return mods
+
+
+def _broken_command(name, exc):
+    """A stand-in for a subcommand module that failed to import: it reports why."""
+    import types
+    mod = types.SimpleNamespace(NAME=name, HELP=f'(failed to load: {type(exc).__name__})',
+                                ORDER=999, IMPORT_ERROR=exc)
+
+    def run(args):
+        raise SuspensionFatigueError(f'this subcommand failed to load: {exc!r}')
+    mod.run = run
+    return mod
 
 
 def build_parser():

@@ -1,0 +1,29 @@
+"""The `suspension-fatigue` dispatcher: help, one-line errors, every subcommand loads."""
+import importlib
+import pkgutil
+
+import pytest
+
+from suspension_fatigue import cli, commands
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(['--help'])
+    assert e.value.code == 0
+    assert 'demo' in capsys.readouterr().out
+
+
+def test_every_subcommand_module_imports():
+    for info in pkgutil.iter_modules(commands.__path__):
+        mod = importlib.import_module(f'{commands.__name__}.{info.name}')
+        assert isinstance(mod.NAME, str) and mod.HELP and callable(mod.run), info.name
+
+
+def test_no_subcommand_prints_help_and_fails(capsys):
+    assert cli.main([]) == 2
+    assert 'usage' in capsys.readouterr().err
+
+
+def test_demo_runs(capsys, tmp_path):
+    assert cli.main(['demo', '--out', str(tmp_path / 'demo')]) == 0
