@@ -1,0 +1,356 @@
+"""Streaming rainflow cycle counting with ASTM E1049-85 semantics (pure numpy).
+
+The counter reproduces, cycle for cycle, ``rainflow.extract_cycles`` (the ``rainflow`` package,
+ASTM E1049-85 (2011) section 5.4.4, three-point method with the starting point kept in the
+residue) on the concatenation of every block it has been fed, for any split of the stream into
+blocks (single samples, plateaus and repeated values across block edges included).
+
+Algorithm
+---------
+1. Reversals (turning points). The first sample is a reversal. A later value ``x`` (the last
+   distinct value seen, plateaus collapse onto it) is a reversal when the slope before it,
+   ``d_last``, and the slope after it, ``d_next``, satisfy ``d_last * d_next < 0``; its index is
+   the sample just before the one that confirmed it (the last sample of a plateau). At the end
+   of the stream the last sample is appended as the final point (only for streams of >= 3
+   samples, as the reference does). Step 1 is vectorised per block with numpy; its state is
+   ``(x, d_last)``.
+2. Three-point stack. With ``X`` the most recent range and ``Y`` the one before: if ``X < Y``
+   read on; else if ``Y`` contains the starting point count it as a half cycle and drop the
+   starting point; else count ``Y`` as a full cycle and drop its two points. The stack (the
+   *residue*) is the rest of the state; it holds a strictly decreasing sequence of ranges, so it
+   stays short (tens of points for random loading).
+3. End of stream: either ASTM half cycles for every residue range (``'half'``) or, for a block
+   of loading that repeats (life in repetitions, thesis eq. 5.3), the cycles the residue closes
+   when the history is repeated (``'repeat'``): the full cycles of ``residue + residue``.
+
+Cycles are ``(n, 5)`` float arrays with the columns :data:`CYCLE_COLUMNS`: range [unit of the
+signal], mean, count (1.0 full, 0.5 half), start and end sample index (0-based, whole stream).
+
+References
+----------
+ASTM E1049-85 (2011), Standard Practices for Cycle Counting in Fatigue Analysis, 5.4.4.
+Downing, S. D. and Socie, D. F. (1982), Simple rainflow counting algorithms, Int. J. Fatigue 4.
+"""
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from msg_tools.errors import BlockError, ParameterError, StateError
+
+__all__ = ['StreamingRainflow', 'extract_cycles', 'repeat_cycles', 'CYCLE_COLUMNS',
+           'RESIDUE_RULES', 'empty_cycles']
+
+#: Columns of a cycle array.
+CYCLE_COLUMNS = ('range', 'mean', 'count', 'i_start', 'i_end')
+
+#: End-of-stream rules for the residue.
+RESIDUE_RULES = ('half', 'repeat')
+
+_STATE_KIND = 'fatigue_node.rainflow.StreamingRainflow'
+_STATE_VERSION = 1
+
+
+def empty_cycles() -> np.ndarray:
+    """An empty ``(0, 5)`` cycle array."""
+    return np.zeros((0, 5))
+
+
+def _stack_push(pi: List[int], pv: List[float], ks, vs, out: list) -> None:
+    """Push reversal points ``(ks[j], vs[j])`` through the ASTM three-point stack.
+
+    ``pi``/``pv`` are the residue's indices/values (modified in place); cycles are appended to
+    ``out`` as ``(range, mean, count, i_start, i_end)`` tuples. Kept in plain Python lists:
+    the stack is short and each point costs a few list operations.
+    """
+    append = out.append
+    n = len(pv)
+    for k, v in zip(ks, vs):
+        pi.append(k)
+        pv.append(v)
+        n += 1
+        while n >= 3:
+            x2 = pv[-2]
+            X = v - x2
+            if X < 0.0:
+                X = -X
+            x1 = pv[-3]
+            Y = x2 - x1
+            if Y < 0.0:
+                Y = -Y
+            if X < Y:
+                break
+            if n == 3:
+                # Y contains the starting point: half cycle, drop the starting point.
+                append((Y, 0.5 * (x1 + x2), 0.5, pi[0], pi[1]))
+                del pi[0]
+                del pv[0]
+                n = 2
+            else:
+                append((Y, 0.5 * (x1 + x2), 1.0, pi[-3], pi[-2]))
+                del pi[-3:-1]
+                del pv[-3:-1]
+                n -= 2
+
+
+def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0.02):
+    """Vectorised pre-pass: emit the full cycles the stack would close "locally".
+
+    In a reversal sequence processed from scratch by the three-point stack (the residue plus
+    new reversals is such a sequence: the residue's ranges decrease strictly, so it re-stacks
+    without emitting anything), a pair ``(r[j], r[j+1])`` whose range ``Y = R_j`` satisfies
+    ``R_{j-1} > R_j <= R_{j+1}`` (floats, as the stack compares them) and whose follower
+    ``r[j+2]`` is at least as extreme as ``r[j]`` (exact comparison) is always closed as a full
+    cycle when ``r[j+2]`` arrives, and the stack then behaves as if the pair had never been
+    there. Such pairs never overlap, so one pass removes all of them at once; passes repeat while
+    they remove at least ``min_fraction`` of the points. The cycle multiset and the final
+    residue are unchanged; only the emission order differs.
+
+    Returns
+    -------
+    si, sv : ndarray
+        The reduced sequence (indices, values).
+    cycles : ndarray, shape (c, 5) or None
+    """
+    found = []
+    while sv.size >= 4:
+        R = np.abs(np.diff(sv))
+        Z, Y, X = R[:-2], R[1:-1], R[2:]
+        a, b, c = sv[1:-2], sv[2:-1], sv[3:]
+        extreme = np.where(a > b, c >= a, c <= a)
+        hit = np.flatnonzero((Z > Y) & (Y <= X) & extreme) + 1      # j of pair (j, j+1)
+        if hit.size == 0:
+            break
+        x1, x2 = sv[hit], sv[hit + 1]
+        found.append(np.column_stack([np.abs(x1 - x2), 0.5 * (x1 + x2),
+                                      np.ones(hit.size), si[hit], si[hit + 1]]))
+        keep = np.ones(sv.size, dtype=bool)
+        keep[hit] = False
+        keep[hit + 1] = False
+        sv, si = sv[keep], si[keep]
+        if hit.size * 2 < min_fraction * sv.size:
+            break
+    return si, sv, (np.vstack(found) if found else None)
+
+
+def _as_cycles(out: list) -> np.ndarray:
+    if not out:
+        return empty_cycles()
+    return np.array(out, dtype=float)
+
+
+class StreamingRainflow:
+    """Online ASTM E1049-85 rainflow counter for one signal.
+
+    Feed blocks with :meth:`process` (returns the cycles they close); ask :meth:`provisional`
+    at any time for the cycles the residue would add if the stream ended now; call
+    :meth:`finish` once at the end. The state (:meth:`get_state`) is a small JSON-serialisable
+    dict: sample count, last distinct value, last slope, residue points.
+
+    Examples
+    --------
+    >>> rf = StreamingRainflow()
+    >>> closed = rf.process([-2.0, 1.0, -3.0, 5.0])
+    >>> closed2 = rf.process([-1.0, 3.0, -4.0, 4.0, -2.0])
+    >>> everything = np.vstack([closed, closed2, rf.finish('half')])   # == extract_cycles
+    """
+
+    def __init__(self):
+        self.n = 0                      # samples seen
+        self._x: Optional[float] = None       # last distinct value (pending point)
+        self._d_last = 0.0              # slope before the pending point
+        self._pi: List[int] = []        # residue: sample indices of confirmed reversals
+        self._pv: List[float] = []      # residue: values
+        self.finished = False
+
+    # -- streaming --------------------------------------------------------------------------
+    def process(self, x) -> np.ndarray:
+        """Count the cycles closed by the samples ``x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (m,)
+            Next samples of the signal (finite).
+
+        Returns
+        -------
+        ndarray, shape (c, 5)
+            Cycles closed by this block (:data:`CYCLE_COLUMNS`), in the order the reference
+            algorithm emits them.
+        """
+        if self.finished:
+            raise StateError('StreamingRainflow.process: the stream has been finished')
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size == 0:
+            return empty_cycles()
+        if not np.isfinite(x).all():
+            k = int(np.argmax(~np.isfinite(x)))
+            raise BlockError('stress', 'finite values', f'{x[k]} at sample {self.n + k}')
+        k0 = self.n
+        self.n += x.size
+        start = 0
+        out: list = []
+        if k0 == 0:
+            # The first sample is a reversal; the second sets the first slope (maybe 0).
+            self._pi.append(0)
+            self._pv.append(float(x[0]))
+            self._x = float(x[0])
+            start = 1
+            if x.size == 1:
+                return empty_cycles()
+        if k0 + start == 1:
+            self._d_last = float(x[start]) - self._x
+            self._x = float(x[start])
+            start += 1
+        if start >= x.size:
+            return empty_cycles()
+        # Collapse plateaus: a sample equal to the previous distinct value is skipped.
+        c = np.concatenate(([self._x], x[start:]))
+        keep = np.empty(c.size, dtype=bool)
+        keep[0] = True
+        np.not_equal(c[1:], c[:-1], out=keep[1:])
+        pos = np.flatnonzero(keep)              # position 0 is the pending point
+        if pos.size > 1:
+            cv = c[pos]
+            d = np.diff(cv)                     # nonzero slopes
+            d_prev = np.empty_like(d)
+            d_prev[0] = self._d_last
+            d_prev[1:] = d[:-1]
+            rev = np.flatnonzero(d_prev * d < 0.0)      # the reference's test, same floats
+            if rev.size:
+                # Reversal value cv[j], reported at the sample before the confirming one.
+                idx = (k0 + start - 1) + pos[rev + 1] - 1
+                seq_i = np.concatenate((np.asarray(self._pi, dtype=np.int64), idx))
+                seq_v = np.concatenate((np.asarray(self._pv, dtype=float), cv[rev]))
+                seq_i, seq_v, local = _remove_local_cycles(seq_i, seq_v)
+                self._pi, self._pv = [], []
+                _stack_push(self._pi, self._pv, seq_i.tolist(), seq_v.tolist(), out)
+            self._x = float(cv[-1])
+            self._d_last = float(d[-1])
+            if rev.size and local is not None:
+                return np.vstack([local, _as_cycles(out)]) if out else local
+        return _as_cycles(out)
+
+    def residue(self) -> np.ndarray:
+        """The residue if the stream ended now: ``(r, 2)`` array of (sample index, value)."""
+        pi, pv = self._end_points()
+        return np.column_stack([np.asarray(pi, dtype=float), np.asarray(pv, dtype=float)]) \
+            if pv else np.zeros((0, 2))
+
+    def _end_points(self):
+        """Residue points after the reference's end-of-stream step, and the cycles it closes."""
+        pi, pv = list(self._pi), list(self._pv)
+        out: list = []
+        if self.n >= 3:
+            # The reference appends the last sample (index n-1; its value is the pending x).
+            _stack_push(pi, pv, [self.n - 1], [self._x], out)
+        self._last_closing = out
+        return pi, pv
+
+    def provisional(self, residue: str = 'half') -> np.ndarray:
+        """Cycles that ending the stream now would add (closed state unchanged).
+
+        Parameters
+        ----------
+        residue : {'half', 'repeat'}
+            ``'half'``: ASTM half cycles for the residue; ``'repeat'``: cycles closed by
+            repeating the history (see :func:`repeat_cycles`).
+        """
+        if residue not in RESIDUE_RULES:
+            raise ParameterError('residue', 'one of ' + ', '.join(RESIDUE_RULES), residue)
+        pi, pv = self._end_points()
+        out = list(self._last_closing)
+        if residue == 'half':
+            for j in range(len(pv) - 1):
+                a, b = pv[j], pv[j + 1]
+                out.append((abs(a - b), 0.5 * (a + b), 0.5, pi[j], pi[j + 1]))
+            return _as_cycles(out)
+        closing = _as_cycles(out)
+        return np.vstack([closing, repeat_cycles(pv, pi)])
+
+    def finish(self, residue: str = 'half') -> np.ndarray:
+        """End the stream: the cycles the end-of-stream step and the residue rule add."""
+        cycles = self.provisional(residue)
+        self.finished = True
+        return cycles
+
+    # -- state ------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {'kind': _STATE_KIND, 'version': _STATE_VERSION, 'n': self.n, 'x': self._x,
+                'd_last': self._d_last, 'residue_index': list(self._pi),
+                'residue_value': list(self._pv), 'finished': self.finished}
+
+    def set_state(self, state: dict) -> None:
+        if not isinstance(state, dict) or state.get('kind') != _STATE_KIND:
+            raise StateError('StreamingRainflow.set_state: not a rainflow state')
+        if state.get('version') != _STATE_VERSION:
+            raise StateError(f'StreamingRainflow.set_state: version {state.get("version")!r}, '
+                             f'expected {_STATE_VERSION}')
+        pi, pv = list(state['residue_index']), list(state['residue_value'])
+        if len(pi) != len(pv):
+            raise StateError('StreamingRainflow.set_state: residue index/value lengths differ')
+        self.n = int(state['n'])
+        self._x = None if state['x'] is None else float(state['x'])
+        self._d_last = float(state['d_last'])
+        self._pi = [int(k) for k in pi]
+        self._pv = [float(v) for v in pv]
+        self.finished = bool(state['finished'])
+
+
+def repeat_cycles(values: Sequence[float], indices: Optional[Sequence[int]] = None) -> np.ndarray:
+    """Full cycles closed by a residue when the loading history repeats.
+
+    For a history repeated ``B`` times, every repetition adds the closed cycles of one pass plus
+    the cycles that the residue closes with the next pass. Those are the full cycles of the
+    residue followed by itself, ``residue + residue`` (Downing & Socie 1982; equivalent to
+    counting the history rearranged to start at its absolute extreme). Used for the life in
+    repetitions ``B_f`` of thesis eq. 5.3, ``B_f * sum(n_i / N_i) = 1``.
+
+    Parameters
+    ----------
+    values : sequence of float
+        Residue points (reversals) as left by the counter.
+    indices : sequence of int, optional
+        Their sample indices (kept in the cycles' index columns); default 0..r-1.
+
+    Returns
+    -------
+    ndarray, shape (c, 5)
+        Full cycles (count 1.0), :data:`CYCLE_COLUMNS`.
+    """
+    pv = [float(v) for v in values]
+    if len(pv) < 2:
+        return empty_cycles()
+    pi = list(range(len(pv))) if indices is None else [int(k) for k in indices]
+    seq_v = pv + pv
+    seq_i = pi + pi
+    # Reversals of the doubled sequence: drop repeated values and points that are not turning
+    # points (the junction between the two copies, the two ends stay as starting/end points).
+    v = np.asarray(seq_v)
+    keep = np.ones(v.size, dtype=bool)
+    keep[1:] = v[1:] != v[:-1]
+    v = v[keep]
+    ii = np.asarray(seq_i)[keep]
+    if v.size >= 3:
+        d = np.diff(v)
+        turn = np.ones(v.size, dtype=bool)
+        turn[1:-1] = d[:-1] * d[1:] < 0.0
+        v, ii = v[turn], ii[turn]
+    out: list = []
+    st_i: List[int] = []
+    st_v: List[float] = []
+    _stack_push(st_i, st_v, ii.tolist(), v.tolist(), out)
+    full = [c for c in out if c[2] == 1.0]
+    return _as_cycles(full)
+
+
+def extract_cycles(series, residue: str = 'half') -> np.ndarray:
+    """All cycles of a whole signal (one-block use of :class:`StreamingRainflow`).
+
+    With ``residue='half'`` this equals ``rainflow.extract_cycles(series)`` (same cycles, same
+    order, same start/end indices).
+    """
+    rf = StreamingRainflow()
+    closed = rf.process(series)
+    return np.vstack([closed, rf.finish(residue)])

@@ -1,0 +1,367 @@
+"""Stress at probe points from mount forces by quasi-static superposition (pure numpy).
+
+The component is stiff compared with the road band (its first natural frequency lies far above
+it, checked by :func:`fatigue_node.plate_fe.natural_frequency_warning`), so the stress at each
+probe is the superposition of unit-load stress fields (thesis sections 5.3-5.4):
+
+.. math::
+
+    \\sigma_{pc}(t) = \\sum_j H_{pcj} F_j(t)
+
+with ``p`` the probe, ``c`` the in-plane stress component ``[sxx, syy, sxy]`` (plane stress at a
+surface of the thin component) and ``j`` the force channel ``fx_<m>, fy_<m>, fz_<m>`` (N, force
+the mount ``m`` applies on the component, component frame x forward, y left, z up).
+
+``H`` comes either from the built-in flat-shell plate FE (:mod:`fatigue_node.plate_fe`) or from
+a unit-load influence matrix exported from any FE tool (:mod:`fatigue_node.influence_io`);
+:func:`stress_model_from_params` picks one from the ``fatigue`` parameters.
+
+Equivalent stress for uniaxial fatigue (see ``docs/stress.md``):
+
+* ``signed_von_mises`` (default): von Mises stress with the sign of the principal stress of
+  largest magnitude. For plane stress this is the sign of the trace ``sxx + syy`` (first
+  invariant), because with ``s1 >= s2``, ``|s1| >= |s2|`` iff ``s1 + s2 >= 0``; so the two
+  common definitions (absolute-maximum principal, e.g. nCode DesignLife; hydrostatic stress,
+  e.g. Bishop & Sherratt, *Finite Element Based Fatigue Calculations*, NAFEMS 2000) coincide
+  here. A zero trace (pure shear) is given the + sign.
+* ``max_abs_principal``: the principal stress of largest magnitude, with its sign.
+* ``component``: one named component, ``sxx``, ``syy`` or ``sxy``.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from msg_tools.errors import ParameterError
+
+__all__ = ['StressModel', 'STRESS_COMPONENTS', 'EQUIVALENT_METHODS', 'equivalent_stress',
+           'force_channel_names', 'stress_model_from_params', 'FATIGUE_STRESS_DEFAULTS']
+
+#: Order of the stress-tensor components along axis 1 of ``H`` (plane stress, Pa).
+STRESS_COMPONENTS = ('sxx', 'syy', 'sxy')
+
+#: Equivalent-stress methods accepted by :meth:`StressModel.equivalent`.
+EQUIVALENT_METHODS = ('signed_von_mises', 'max_abs_principal', 'component')
+
+#: Defaults of the ``fatigue`` parameters this module consumes (the fatigue engineer's
+#: FATIGUE_SCHEMA holds the authoritative entries; a missing key takes these values).
+FATIGUE_STRESS_DEFAULTS = {
+    'stress_source': 'plate_fe',
+    'influence_file': '',
+    'equivalent_stress': 'signed_von_mises',
+    'stress_component': 'sxx',
+    'surfaces': 'both',
+    'stress_concentration': 1.0,
+    'extra_probes': (),
+    'plate_youngs_modulus': 200e9,
+    'plate_poisson': 0.3,
+    'plate_density': 7850.0,
+    'plate_mesh_size': 0.005,
+}
+
+#: Defaults of the ``mount_force`` parameters used here (the mounts engineer owns them).
+MOUNT_DEFAULTS = {
+    'component_footprint': (0.4, 0.3),
+    'component_thickness': 0.003,
+    'mount_positions': (),
+    'mount_names': ('fl', 'fr', 'rl', 'rr'),
+}
+
+
+def force_channel_names(mount_names: Sequence[str]) -> Tuple[str, ...]:
+    """``('fx_<m>', 'fy_<m>', 'fz_<m>')`` for each mount name, in mount order."""
+    return tuple(f'f{axis}_{m}' for m in mount_names for axis in 'xyz')
+
+
+def equivalent_stress(tensor, method: str = 'signed_von_mises',
+                      component: Optional[str] = None) -> np.ndarray:
+    """Equivalent uniaxial stress from plane-stress tensors.
+
+    Parameters
+    ----------
+    tensor : array_like, shape (..., 3)
+        ``[sxx, syy, sxy]`` in Pa.
+    method : {'signed_von_mises', 'max_abs_principal', 'component'}
+        See the module docstring.
+    component : {'sxx', 'syy', 'sxy'}, optional
+        Required with ``method='component'``.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Equivalent stress in Pa.
+    """
+    s = np.asarray(tensor, dtype=float)
+    if s.shape[-1:] != (3,):
+        raise ParameterError('tensor', 'an array whose last axis is [sxx, syy, sxy]',
+                             f'shape {s.shape}')
+    if method not in EQUIVALENT_METHODS:
+        raise ParameterError('equivalent_stress', 'one of ' + ', '.join(EQUIVALENT_METHODS),
+                             method)
+    sxx, syy, sxy = s[..., 0], s[..., 1], s[..., 2]
+    if method == 'component':
+        if component not in STRESS_COMPONENTS:
+            raise ParameterError('stress_component', 'one of ' + ', '.join(STRESS_COMPONENTS),
+                                 component)
+        return s[..., STRESS_COMPONENTS.index(component)].copy()
+    trace = sxx + syy
+    # sign of the principal of largest magnitude == sign of the trace in plane stress; 0 -> +
+    sign = np.where(trace >= 0.0, 1.0, -1.0)
+    if method == 'signed_von_mises':
+        vm = np.sqrt(np.maximum(sxx * sxx - sxx * syy + syy * syy + 3.0 * sxy * sxy, 0.0))
+        return sign * vm
+    radius = np.hypot(0.5 * (sxx - syy), sxy)
+    return 0.5 * trace + sign * radius       # s1 if trace >= 0 else s2
+
+
+class StressModel:
+    """Linear map from mount forces to plane-stress tensors at probe points.
+
+    Build with :meth:`from_matrix` or :func:`stress_model_from_params`.
+
+    Attributes
+    ----------
+    force_channels : tuple of str, length F
+        ``fx_<m>, fy_<m>, fz_<m>`` per mount, in mount order (the columns of ``H``).
+    probe_names : tuple of str, length P
+        e.g. ``'fl_p0_top'``.
+    probe_xy : ndarray, shape (P, 2)
+        Probe positions in m, component frame relative to the CG (NaN when unknown).
+    H : ndarray, shape (P, 3, F)
+        Influence coefficients in Pa/N for ``[sxx, syy, sxy]``, stress concentration included.
+    kt : ndarray, shape (P,)
+        Stress-concentration factor applied to each probe (already in ``H``).
+    natural_frequency_hz : float or None
+        First elastic natural frequency of the free component, when known (Hz).
+    source : str
+        Where ``H`` came from (``'plate_fe'``, a file path, ``'matrix'``).
+    """
+
+    def __init__(self, H, probe_names, force_channels, kt=1.0, probe_xy=None,
+                 natural_frequency_hz: Optional[float] = None, source: str = 'matrix'):
+        H = np.array(H, dtype=float)
+        if H.ndim != 3 or H.shape[1] != 3:
+            raise ParameterError('H', 'an array of shape (P, 3, F) for [sxx, syy, sxy]',
+                                 f'shape {H.shape}')
+        P, _, F = H.shape
+        if P == 0 or F == 0:
+            raise ParameterError('H', 'at least one probe and one force channel',
+                                 f'shape {H.shape}')
+        if not np.all(np.isfinite(H)):
+            raise ParameterError('H', 'finite influence coefficients in Pa/N', 'NaN or inf')
+        probe_names = tuple(str(p) for p in probe_names)
+        force_channels = tuple(str(c) for c in force_channels)
+        if len(probe_names) != P or len(set(probe_names)) != P:
+            raise ParameterError('probe_names', f'{P} unique names (one per row of H)',
+                                 probe_names)
+        if len(force_channels) != F or len(set(force_channels)) != F:
+            raise ParameterError('force_channels', f'{F} unique names (one per column of H)',
+                                 force_channels)
+        kt = np.broadcast_to(np.asarray(kt, dtype=float), (P,)).copy() if np.ndim(kt) == 0 \
+            else np.asarray(kt, dtype=float)
+        if kt.shape != (P,) or not np.all(np.isfinite(kt)) or np.any(kt < 1.0):
+            raise ParameterError('stress_concentration',
+                                 f'a factor >= 1 (scalar or one per probe, {P})', kt)
+        if probe_xy is None:
+            probe_xy = np.full((P, 2), np.nan)
+        probe_xy = np.array(probe_xy, dtype=float)
+        if probe_xy.shape != (P, 2):
+            raise ParameterError('probe_xy', f'an array of shape ({P}, 2) in m',
+                                 f'shape {probe_xy.shape}')
+        self.H = kt[:, None, None] * H
+        self.H.setflags(write=False)
+        self.kt = kt
+        self.kt.setflags(write=False)
+        self.probe_xy = probe_xy
+        self.probe_xy.setflags(write=False)
+        self.probe_names = probe_names
+        self.force_channels = force_channels
+        self.natural_frequency_hz = (None if natural_frequency_hz is None
+                                     else float(natural_frequency_hz))
+        self.source = str(source)
+        # (F, 3P) for one BLAS call in tensor()
+        self._HT = np.ascontiguousarray(self.H.reshape(P * 3, F).T)
+
+    @classmethod
+    def from_matrix(cls, H, probe_names, force_channels, kt=1.0, probe_xy=None,
+                    natural_frequency_hz: Optional[float] = None) -> 'StressModel':
+        """Model from an influence matrix.
+
+        Parameters
+        ----------
+        H : array_like, shape (P, 3, F)
+            Unit-load stresses in Pa/N, ``[sxx, syy, sxy]`` per probe and force channel,
+            *without* stress concentration.
+        probe_names : sequence of str, length P
+        force_channels : sequence of str, length F
+        kt : float or array_like (P,)
+            Stress-concentration factor(s) >= 1 multiplying the probe stresses.
+        probe_xy : array_like (P, 2), optional
+            Probe positions in m (component frame, relative to the CG).
+        """
+        return cls(H, probe_names, force_channels, kt=kt, probe_xy=probe_xy,
+                   natural_frequency_hz=natural_frequency_hz, source='matrix')
+
+    @property
+    def n_probes(self) -> int:
+        return len(self.probe_names)
+
+    def _forces(self, forces) -> np.ndarray:
+        f = np.asarray(forces, dtype=float)
+        if f.ndim == 1 and f.shape[0] == len(self.force_channels):
+            f = f[None, :]
+        if f.ndim != 2 or f.shape[1] != len(self.force_channels):
+            raise ParameterError('forces', f'an array (n, {len(self.force_channels)}) in N for '
+                                 + ', '.join(self.force_channels), f'shape {f.shape}')
+        if not np.all(np.isfinite(f)):
+            raise ParameterError('forces', 'finite forces in N', 'NaN or inf')
+        return f
+
+    def tensor(self, forces) -> np.ndarray:
+        """Stress tensors ``(n, P, 3)`` in Pa from forces ``(n, F)`` in N (column order =
+        :attr:`force_channels`)."""
+        f = self._forces(forces)
+        return (f @ self._HT).reshape(f.shape[0], self.n_probes, 3)
+
+    def equivalent(self, forces, method: str = 'signed_von_mises',
+                   component: Optional[str] = None) -> np.ndarray:
+        """Equivalent stress ``(n, P)`` in Pa; see :func:`equivalent_stress`."""
+        if method not in EQUIVALENT_METHODS:
+            raise ParameterError('equivalent_stress', 'one of ' + ', '.join(EQUIVALENT_METHODS),
+                                 method)
+        if method == 'component' and component not in STRESS_COMPONENTS:
+            raise ParameterError('stress_component', 'one of ' + ', '.join(STRESS_COMPONENTS),
+                                 component)
+        return equivalent_stress(self.tensor(forces), method, component)
+
+    def select_probes(self, keep) -> 'StressModel':
+        """A model with only the probes where ``keep`` (bool mask or names) is true."""
+        if all(isinstance(k, str) for k in keep) and len(keep) and not isinstance(
+                keep, np.ndarray):
+            missing = [k for k in keep if k not in self.probe_names]
+            if missing:
+                raise ParameterError('probes', 'names among ' + ', '.join(self.probe_names),
+                                     missing)
+            idx = [self.probe_names.index(k) for k in keep]
+        else:
+            mask = np.asarray(keep, dtype=bool)
+            if mask.shape != (self.n_probes,):
+                raise ParameterError('probes', f'a mask of {self.n_probes} booleans',
+                                     f'shape {mask.shape}')
+            idx = list(np.flatnonzero(mask))
+        if not idx:
+            raise ParameterError('probes', 'at least one probe selected', 'none')
+        out = StressModel(self.H[idx] / self.kt[idx, None, None],
+                          [self.probe_names[i] for i in idx], self.force_channels,
+                          kt=self.kt[idx], probe_xy=self.probe_xy[idx],
+                          natural_frequency_hz=self.natural_frequency_hz, source=self.source)
+        return out
+
+    def for_channels(self, channels: Sequence[str]) -> 'StressModel':
+        """A model whose columns follow ``channels`` (every channel of this model must appear;
+        extra channels get zero influence)."""
+        channels = tuple(channels)
+        missing = [c for c in self.force_channels if c not in channels]
+        if missing:
+            raise ParameterError('force_channels', 'channels including ' +
+                                 ', '.join(self.force_channels), f'missing {missing}')
+        H = np.zeros((self.n_probes, 3, len(channels)))
+        for j, c in enumerate(self.force_channels):
+            H[:, :, channels.index(c)] = self.H[:, :, j] / self.kt[:, None]
+        return StressModel(H, self.probe_names, channels, kt=self.kt, probe_xy=self.probe_xy,
+                           natural_frequency_hz=self.natural_frequency_hz, source=self.source)
+
+    def __repr__(self) -> str:
+        return (f'StressModel({self.n_probes} probes, {len(self.force_channels)} force '
+                f'channels, source={self.source!r})')
+
+
+def _param(params: Mapping[str, Any], defaults: Mapping[str, Any], key: str):
+    # The schemas (FATIGUE_SCHEMA, MOUNT_FORCE_SCHEMA) own the defaults; a caller passing a
+    # partial dict (tests, replay of an old file) gets the documented default for that key.
+    return params[key] if key in params else defaults[key]
+
+
+def _surface_mask(names: Sequence[str], surfaces: str) -> np.ndarray:
+    if surfaces not in ('both', 'top', 'bottom'):
+        raise ParameterError('fatigue.surfaces', 'one of both, top, bottom', surfaces)
+    if surfaces == 'both':
+        return np.ones(len(names), dtype=bool)
+    suffix = '_top' if surfaces == 'top' else '_bot'
+    return np.array([n.endswith(suffix) for n in names], dtype=bool)
+
+
+def stress_model_from_params(fatigue_params: Mapping[str, Any],
+                             mount_params: Mapping[str, Any]) -> StressModel:
+    """The stress model described by the ``fatigue`` and ``mount_force`` parameter sections.
+
+    Parameters
+    ----------
+    fatigue_params : mapping
+        Validated ``fatigue`` section; keys used: ``stress_source`` (``plate_fe`` |
+        ``influence_file``), ``influence_file``, ``surfaces`` (``both`` | ``top`` |
+        ``bottom``), ``stress_concentration`` (Kt >= 1), ``extra_probes`` (flattened x, y in m),
+        ``plate_youngs_modulus`` (Pa), ``plate_poisson``, ``plate_density`` (kg/m^3),
+        ``plate_mesh_size`` (m). Missing keys take :data:`FATIGUE_STRESS_DEFAULTS`.
+    mount_params : mapping
+        Validated ``mount_force`` section; keys used: ``component_footprint`` ([length_x,
+        width_y] m), ``component_thickness`` (m), ``mount_positions`` (flattened x, y, z per
+        mount, m; empty = default layout), ``mount_names``.
+
+    Returns
+    -------
+    StressModel
+        Columns ``fx_<m>, fy_<m>, fz_<m>`` in mount order. With ``plate_fe`` the stress
+        concentration applies to the 16 bolt-hole probes only (not to ``extra_probes``); with
+        ``influence_file`` it applies to every probe of the file.
+    """
+    fp = dict(fatigue_params)
+    source = _param(fp, FATIGUE_STRESS_DEFAULTS, 'stress_source')
+    kt = float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'stress_concentration'))
+    if not np.isfinite(kt) or kt < 1.0:
+        raise ParameterError('fatigue.stress_concentration', 'a factor >= 1', kt)
+    surfaces = _param(fp, FATIGUE_STRESS_DEFAULTS, 'surfaces')
+    mount_names = tuple(_param(mount_params, MOUNT_DEFAULTS, 'mount_names'))
+    channels = force_channel_names(mount_names)
+    if source == 'plate_fe':
+        from . import plate_fe   # heavy (scipy.sparse): only when the FE is requested
+        model = plate_fe.plate_stress_model(
+            footprint=tuple(_param(mount_params, MOUNT_DEFAULTS, 'component_footprint')),
+            thickness=float(_param(mount_params, MOUNT_DEFAULTS, 'component_thickness')),
+            mount_positions=tuple(_param(mount_params, MOUNT_DEFAULTS, 'mount_positions')),
+            mount_names=mount_names,
+            youngs_modulus=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_youngs_modulus')),
+            poisson=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_poisson')),
+            density=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_density')),
+            mesh_size=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_mesh_size')),
+            extra_probes=tuple(_param(fp, FATIGUE_STRESS_DEFAULTS, 'extra_probes')),
+            kt=kt)
+    elif source == 'influence_file':
+        from . import influence_io
+        path = _param(fp, FATIGUE_STRESS_DEFAULTS, 'influence_file')
+        if not path:
+            raise ParameterError('fatigue.influence_file',
+                                 'a CSV or NPZ path when stress_source is influence_file', path)
+        if tuple(_param(fp, FATIGUE_STRESS_DEFAULTS, 'extra_probes')):
+            raise ParameterError('fatigue.extra_probes',
+                                 'empty with stress_source influence_file (add probes to the '
+                                 'exported matrix instead)',
+                                 tuple(fp['extra_probes']))
+        inf = influence_io.read_influence(path)
+        missing = [c for c in channels if c not in inf.force_channels]
+        if missing:
+            raise ParameterError('fatigue.influence_file',
+                                 'columns for every mount force channel ' + ', '.join(channels),
+                                 f'missing {missing} in {path}')
+        cols = [inf.force_channels.index(c) for c in channels]
+        model = StressModel(inf.H[:, :, cols], inf.probe_names, channels, kt=kt,
+                            probe_xy=inf.probe_xy, source=str(path))
+    else:
+        raise ParameterError('fatigue.stress_source', 'one of plate_fe, influence_file', source)
+    mask = _surface_mask(model.probe_names, surfaces)
+    if not mask.any():
+        raise ParameterError('fatigue.surfaces',
+                             'a surface present in the probe names (suffix _top / _bot)',
+                             surfaces)
+    return model if mask.all() else model.select_probes(mask)

@@ -1,0 +1,1 @@
+../../config/thesis_vehicle.yaml

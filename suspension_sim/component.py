@@ -1,0 +1,653 @@
+"""The mounted component: a rigid body on N anti-vibration mounts, base-excited by the vehicle body.
+
+Thesis sections 3.6 (component on four anti-vibration mounts, eqs. 3.1-3.2), 5.2 (mounting
+locations) and 5.3.8 (10 mm bolts, 15 mm bolt heads). Pure numpy/scipy (no rclpy).
+
+Model (small motion, linear, ISO 8855 axes, generalized coordinates ordered
+``x, y, z, roll, pitch, yaw``)
+---------------------------------------------------------------------------------------------
+The vehicle body moves rigidly with heave ``z_b``, pitch ``theta`` and roll ``phi`` (no x, y, yaw:
+the vehicle models have none). As a 6-vector at the body CG, ``b = S w`` with
+``w = (heave, pitch, roll)`` and ``b = (0, 0, heave, roll, pitch, 0)``. A body point at ``r``
+(relative to the body CG) moves by ``t + omega x r`` = ``(h*pitch, -h*roll, heave - x*pitch +
+y*roll)`` for ``r = (x, y, h)``: pitch and roll move points above the CG horizontally.
+
+The component (mass ``m``, inertia tensor ``J`` about its CG, CG at ``r_c`` in the body frame)
+is carried on mounts at ``p_i`` relative to its CG (``P_i = r_c + p_i`` in the body frame). Each
+mount is a zero-length 3-axis spring-damper along the component axes (parallel to the body
+axes), ``K_i = diag(kx, ky, kz)``, ``R_i = diag(cx, cy, cz)``, pad and bolt in parallel:
+``K = K_pad + K_bolt``, ``R = R_pad + R_bolt`` (eqs. 3.1-3.2).
+
+With ``G(p) = [I, -[p]x]`` (3x6: rigid motion at the CG -> displacement of the point ``p``) and
+the transport ``T(r) = [[I, -[r]x], [0, I]]`` (rigid motion at the body CG -> at ``r``), the
+relative coordinates ``z = q - T(r_c) S w`` of the component (its motion relative to the
+body-fixed frame at its rest position) obey
+
+    M z'' + C z' + K z = -M T S w''                                      (base excitation)
+    M = blockdiag(m I, J),  K = sum_i G(p_i)^T K_i G(p_i),  C = sum_i G(p_i)^T R_i G(p_i)
+
+and the force mount ``i`` applies on the component, in the component frame, is
+
+    F_i = -K_i G(p_i) z - R_i G(p_i) z'  (+ the static share of the weight, see ``gravity``).
+
+So the model's inputs are the body accelerations ``heave_acc`` (m/s^2), ``pitch_acc`` and
+``roll_acc`` (rad/s^2): the component is assumed at rest relative to the body at the first
+sample (no spurious start transient when a recorded stream starts mid-run), and the model is
+exact for any body motion. Gravity is a constant upward acceleration ``g`` of the body in this
+frame; its response (the static preload of the mounts) is added as a constant so the dynamic
+states stay deflections from static equilibrium.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from msg_tools.errors import ParameterError
+from msg_tools.params import Param, ParamSchema
+
+from .lti import StateSpace
+
+__all__ = [
+    'MOUNT_FORCE_SCHEMA', 'LOCATIONS', 'DOF_NAMES', 'DEFAULT_FRONT_AXLE_X', 'BodyOutline',
+    'ComponentParams', 'default_mount_positions', 'plate_inertia', 'body_outline',
+    'component_cg', 'component_params_from_dict', 'transport', 'point_matrix',
+    'body_input_matrix', 'mass_matrix', 'stiffness_matrix', 'damping_matrix',
+    'component_model', 'static_mount_forces', 'mount_modes', 'component_modes',
+    'mount_force_channels',
+]
+
+NODE = 'mount_force'
+
+#: Mounting-location presets of thesis section 5.2, plus ``custom`` (``location_xyz``).
+LOCATIONS = ('corner', 'front', 'cg', 'center', 'custom')
+
+#: Generalized coordinates of a rigid body (m, m, m, rad, rad, rad).
+DOF_NAMES = ('x', 'y', 'z', 'roll', 'pitch', 'yaw')
+
+#: x of the front axle ahead of the body CG [m] when no vehicle parameters are given: the
+#: ``vehicle_sim.corner_x`` default of config/thesis_vehicle.yaml (FL, FR at +1.15 m).
+DEFAULT_FRONT_AXLE_X = 1.15
+
+# --- default component: a thin structural-steel plate (thesis sections 3.6, 5.3.8) ----------
+_PLATE = (0.4, 0.3)           # m, length (x) x width (y)
+_THICKNESS = 0.003            # m
+_DENSITY = 7850.0             # kg/m^3, structural steel / AISI 1040
+_INSET = 0.025                # m, mount centre from each plate edge
+# Rubber mounts: 4 mounts carry the 2.83 kg plate; kz = 17.5 kN/m per mount puts the vertical
+# mount mode at 25.0 Hz (2.5 x the ~10 Hz wheel hop: isolation above 35 Hz), shear stiffness
+# 0.4 x the compression stiffness (typical of bonded rubber), damping ratio ~0.1 in each axis
+# (rubber loss factor ~0.2): c = 2 * 0.1 * sqrt(k * m / 4).
+_K_MOUNT = (7000.0, 7000.0, 17500.0)      # N/m
+_C_MOUNT = (14.0, 14.0, 22.0)             # N s/m
+
+MOUNT_FORCE_SCHEMA = ParamSchema(NODE, (
+    Param('location', 'cg', 'mounting location on the body (thesis sec. 5.2): corner, front, '
+          'cg, center, or custom (location_xyz)', choices=LOCATIONS),
+    Param('location_xyz', (0.0, 0.0, 0.2515), 'component CG in the body frame relative to the '
+          'body CG (x forward, y left, z up); used when location is custom', 'm', length=3,
+          min=-10.0, max=10.0),
+    Param('component_mass', 0.0, 'component mass; 0 = the plate: density x length x width x '
+          'thickness', 'kg', min=0.0, max=1e5),
+    Param('component_inertia', (0.0, 0.0, 0.0), '[Ixx, Iyy, Izz] about the component CG; all 0 '
+          '= uniform plate of component_mass', 'kg m^2', length=3, min=0.0, max=1e5),
+    Param('component_density', _DENSITY, 'plate material density (used when component_mass is '
+          '0, and by the plate FE)', 'kg/m^3', min=0.0, max=1e5, min_exclusive=True),
+    Param('component_footprint', _PLATE, '[length (x), width (y)] of the component plate', 'm',
+          length=2, min=0.0, max=10.0, min_exclusive=True),
+    Param('component_thickness', _THICKNESS, 'plate thickness', 'm', min=0.0, max=1.0,
+          min_exclusive=True),
+    Param('mount_names', ('fl', 'fr', 'rl', 'rr'), 'one name per mount (channel and frame_id '
+          'suffix)', element=str),
+    Param('mount_positions', (), 'flattened x, y, z per mount relative to the component CG; '
+          'empty = the footprint corners inset by mount_inset, at the plate bottom face (z = '
+          '-thickness/2), ordered fl, fr, rl, rr', 'm', element=float, min=-10.0, max=10.0),
+    Param('mount_inset', _INSET, 'default mounts: distance of the mount centre from the plate '
+          'edges', 'm', min=0.0, max=5.0),
+    Param('mount_stiffness', _K_MOUNT, '[kx, ky, kz] of every mount, or 3 per mount (rubber '
+          'pad, K_pad of eq. 3.2)', 'N/m', element=float, min=0.0, max=1e10),
+    Param('mount_damping', _C_MOUNT, '[cx, cy, cz] of every mount, or 3 per mount (R_pad of '
+          'eq. 3.1)', 'N s/m', element=float, min=0.0, max=1e8),
+    Param('mount_bolt_stiffness', (0.0, 0.0, 0.0), 'bolt stiffness in parallel with the pad '
+          '(K_bolt, eq. 3.2), 3 or 3 per mount', 'N/m', element=float, min=0.0, max=1e10),
+    Param('mount_bolt_damping', (0.0, 0.0, 0.0), 'bolt damping in parallel with the pad '
+          '(R_bolt, eq. 3.1), 3 or 3 per mount', 'N s/m', element=float, min=0.0, max=1e8),
+    Param('bolt_diameter', 0.010, 'nominal bolt diameter (thesis sec. 5.3.8)', 'm', min=0.0,
+          max=1.0, min_exclusive=True),
+    Param('bolt_head_diameter', 0.015, 'bolt head diameter: the area the mount force acts on '
+          '(thesis sec. 5.3.8)', 'm', min=0.0, max=1.0, min_exclusive=True),
+    Param('body_length', 4.3, 'length of the body outline', 'm', min=0.0, max=50.0,
+          min_exclusive=True),
+    Param('body_width', 1.7, 'width of the body outline (centred on y = 0)', 'm', min=0.0,
+          max=10.0, min_exclusive=True),
+    Param('body_front_overhang', 0.85, 'front edge of the body outline ahead of the front axle '
+          '(front axle x = mean of vehicle_sim.corner_x FL, FR)', 'm', min=-10.0, max=10.0),
+    Param('attachment_height', 0.25, 'height of the mounting surface (the mounts) above the '
+          'body CG, for the presets', 'm', min=-5.0, max=5.0),
+    Param('gravity', 9.80665, 'gravitational acceleration for the static preload of the '
+          'mounts; 0 = dynamic forces only', 'm/s^2', min=0.0, max=100.0),
+    Param('dt', 0.001, 'sample step of the body-motion stream', 's', min=0.0, max=1.0,
+          min_exclusive=True),
+    Param('wrench_decimation', 50, 'publish a WrenchStamped per mount every this many samples',
+          '', min=1, max=1000000),
+))
+
+
+def _key(name: str) -> str:
+    return f'{NODE}.{name}'
+
+
+def mount_force_channels(mount_names: Sequence[str]) -> Tuple[str, ...]:
+    """``('t', fx_<m>, fy_<m>, fz_<m> for each mount m)`` of ``/mounts/forces``."""
+    return ('t',) + tuple(f'f{a}_{m}' for m in mount_names for a in 'xyz')
+
+
+def default_mount_positions(footprint, thickness: float, inset: float = _INSET) -> np.ndarray:
+    """Mount centres at the plate's corners, relative to the plate's CG.
+
+    Parameters
+    ----------
+    footprint : (2,) array_like
+        Plate length along x and width along y [m].
+    thickness : float
+        Plate thickness [m]; the mounts sit on the bottom face, ``z = -thickness / 2``.
+    inset : float
+        Distance of each mount centre from the two nearest plate edges [m].
+
+    Returns
+    -------
+    ndarray, shape (4, 3)
+        Rows fl, fr, rl, rr: ``(+-(L/2 - inset), +-(W/2 - inset), -thickness/2)`` [m].
+    """
+    L, W = (float(v) for v in footprint)
+    a, b = L / 2 - inset, W / 2 - inset
+    if a <= 0 or b <= 0:
+        raise ParameterError(_key('mount_inset'), f'less than half the footprint ({L}, {W}) m',
+                             inset)
+    h = -float(thickness) / 2
+    return np.array([[a, b, h], [a, -b, h], [-a, b, h], [-a, -b, h]])
+
+
+def plate_inertia(mass: float, footprint, thickness: float) -> np.ndarray:
+    """Inertia tensor [kg m^2] (3, 3) of a uniform rectangular plate about its CG.
+
+    ``Ixx = m (W^2 + t^2)/12``, ``Iyy = m (L^2 + t^2)/12``, ``Izz = m (L^2 + W^2)/12``.
+    """
+    L, W = (float(v) for v in footprint)
+    t = float(thickness)
+    return np.diag([mass * (W * W + t * t) / 12, mass * (L * L + t * t) / 12,
+                    mass * (L * L + W * W) / 12])
+
+
+@dataclass(frozen=True)
+class BodyOutline:
+    """The body's plan outline (a rectangle centred on y = 0) and mounting-surface height [m].
+
+    ``front_x``/``rear_x``: x of the front and rear edges relative to the body CG;
+    ``attachment_height``: z of the mounting surface above the body CG.
+    """
+
+    front_x: float
+    length: float
+    width: float
+    attachment_height: float
+
+    @property
+    def rear_x(self) -> float:
+        return self.front_x - self.length
+
+    @property
+    def center_x(self) -> float:
+        return self.front_x - self.length / 2
+
+    def contains(self, x, y, tol: float = 1e-9) -> bool:
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        return bool(np.all((x <= self.front_x + tol) & (x >= self.rear_x - tol) &
+                           (np.abs(y) <= self.width / 2 + tol)))
+
+
+def body_outline(params: Mapping[str, Any],
+                 vehicle_params: Optional[Mapping[str, Any]] = None) -> BodyOutline:
+    """The body outline from validated ``mount_force`` parameters.
+
+    The front edge is ``body_front_overhang`` ahead of the front axle; the front axle is at the
+    mean x of the FL and FR corners of ``vehicle_params['corner_x']`` when vehicle parameters
+    are given, else at :data:`DEFAULT_FRONT_AXLE_X`.
+    """
+    if vehicle_params is not None and 'corner_x' in vehicle_params:
+        cx = np.asarray(vehicle_params['corner_x'], dtype=float).reshape(-1)
+        if cx.size != 4:
+            raise ParameterError('vehicle_sim.corner_x', '4 values (FL, FR, RL, RR)', list(cx))
+        front_axle = float(np.mean(cx[:2]))
+    else:
+        front_axle = DEFAULT_FRONT_AXLE_X
+    return BodyOutline(front_axle + float(params['body_front_overhang']),
+                       float(params['body_length']), float(params['body_width']),
+                       float(params['attachment_height']))
+
+
+def component_cg(location: str, outline: BodyOutline, footprint, mount_offsets: np.ndarray,
+                 location_xyz=None) -> np.ndarray:
+    """Component CG [m] (3,) in the body frame for a mounting location (thesis sec. 5.2).
+
+    * ``corner``: the component's front-left corner on the body's front-left corner;
+    * ``front``: centred laterally, its front edge on the body's front edge;
+    * ``cg``: component centre over the body CG;
+    * ``center``: component centre over the body outline's geometric centre;
+    * ``custom``: ``location_xyz``.
+
+    For the presets the mounts sit on the mounting surface: ``z = attachment_height -
+    mean(mount z offsets)``. A footprint outside the body outline raises a ParameterError
+    naming ``mount_force.location``.
+    """
+    L, W = (float(v) for v in footprint)
+    z = outline.attachment_height - float(np.mean(mount_offsets[:, 2]))
+    if location == 'corner':
+        cg = np.array([outline.front_x - L / 2, outline.width / 2 - W / 2, z])
+    elif location == 'front':
+        cg = np.array([outline.front_x - L / 2, 0.0, z])
+    elif location == 'cg':
+        cg = np.array([0.0, 0.0, z])
+    elif location == 'center':
+        cg = np.array([outline.center_x, 0.0, z])
+    elif location == 'custom':
+        if location_xyz is None:
+            raise ParameterError(_key('location_xyz'), 'x, y, z of the component CG in m',
+                                 None)
+        cg = np.asarray(location_xyz, dtype=float).reshape(3)
+    else:
+        raise ParameterError(_key('location'), 'one of ' + ', '.join(LOCATIONS), location)
+    xs = cg[0] + np.array([L, L, -L, -L]) / 2
+    ys = cg[1] + np.array([W, -W, W, -W]) / 2
+    if not outline.contains(xs, ys):
+        raise ParameterError(
+            _key('location'),
+            f'a component footprint inside the body outline (x from {outline.rear_x:.4g} to '
+            f'{outline.front_x:.4g} m, |y| <= {outline.width / 2:.4g} m)',
+            f'{location!r}: footprint x {xs.min():.4g}..{xs.max():.4g} m, '
+            f'y {ys.min():.4g}..{ys.max():.4g} m')
+    return cg
+
+
+@dataclass(frozen=True)
+class ComponentParams:
+    """The component on its mounts, resolved to numbers (SI units, body frame axes).
+
+    Attributes
+    ----------
+    mass : float
+        kg.
+    inertia : ndarray (3, 3)
+        Inertia tensor about the component CG [kg m^2].
+    cg : ndarray (3,)
+        Component CG in the body frame, relative to the body CG [m].
+    mount_names : tuple of str
+    mount_offsets : ndarray (N, 3)
+        Mount centres relative to the component CG [m] (component frame).
+    mount_stiffness, mount_damping : ndarray (N, 3)
+        Combined (pad + bolt) stiffness [N/m] and damping [N s/m] along x, y, z per mount.
+    footprint : (float, float)
+        Plate length (x) and width (y) [m].
+    thickness, density : float
+        Plate thickness [m]; effective plate density ``mass / (L W t)`` [kg/m^3].
+    location : str
+    outline : BodyOutline or None
+    gravity : float
+        m/s^2 (0 = no static preload).
+    bolt_diameter, bolt_head_diameter : float
+        m.
+    """
+
+    mass: float
+    inertia: np.ndarray
+    cg: np.ndarray
+    mount_names: Tuple[str, ...]
+    mount_offsets: np.ndarray
+    mount_stiffness: np.ndarray
+    mount_damping: np.ndarray
+    footprint: Tuple[float, float] = _PLATE
+    thickness: float = _THICKNESS
+    density: float = _DENSITY
+    location: str = 'custom'
+    outline: Optional[BodyOutline] = None
+    gravity: float = 0.0
+    bolt_diameter: float = 0.010
+    bolt_head_diameter: float = 0.015
+
+    def __post_init__(self):
+        for name in ('inertia', 'cg', 'mount_offsets', 'mount_stiffness', 'mount_damping'):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, 'mount_names', tuple(self.mount_names))
+        n = self.n_mounts
+        if self.mount_offsets.shape != (n, 3) or self.mount_stiffness.shape != (n, 3) or \
+                self.mount_damping.shape != (n, 3):
+            raise ParameterError(_key('mount_positions'), f'(N, 3) arrays for {n} mounts',
+                                 (self.mount_offsets.shape, self.mount_stiffness.shape,
+                                  self.mount_damping.shape))
+        if self.inertia.shape != (3, 3) or self.cg.shape != (3,):
+            raise ParameterError(_key('component_inertia'), 'a (3, 3) tensor and a (3,) CG',
+                                 (self.inertia.shape, self.cg.shape))
+
+    @property
+    def n_mounts(self) -> int:
+        return len(self.mount_names)
+
+    @property
+    def mount_points(self) -> np.ndarray:
+        """Mount centres in the body frame relative to the body CG [m], (N, 3)."""
+        return self.cg + self.mount_offsets
+
+
+def _per_mount(params: Mapping[str, Any], key: str, n: int) -> np.ndarray:
+    values = np.asarray(params[key], dtype=float)
+    if values.size == 3:
+        return np.tile(values, (n, 1))
+    if values.size == 3 * n:
+        return values.reshape(n, 3)
+    raise ParameterError(_key(key), f'3 values (x, y, z for every mount) or {3 * n} (3 per '
+                         f'mount for {n} mounts)', list(params[key]))
+
+
+def component_params_from_dict(params: Mapping[str, Any],
+                               vehicle_params: Optional[Mapping[str, Any]] = None
+                               ) -> ComponentParams:
+    """Validate a ``mount_force`` section and resolve it to :class:`ComponentParams`.
+
+    Parameters
+    ----------
+    params : mapping
+        The ``mount_force`` ros__parameters (missing keys take the schema defaults).
+    vehicle_params : mapping, optional
+        The ``vehicle_sim`` section; only ``corner_x`` is used (front-axle position for the
+        body outline).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``mount_force.<key>``: unknown key, wrong type, range or array length, fewer
+        than 3 mounts, a footprint off the body outline, mounts outside the footprint, a
+        non-physical inertia, or mounts that do not restrain all six rigid-body motions.
+    """
+    p = MOUNT_FORCE_SCHEMA.validate(params)
+    names = tuple(p['mount_names'])
+    footprint = tuple(p['component_footprint'])
+    L, W = footprint
+    t = p['component_thickness']
+    if p['mount_positions']:
+        flat = np.asarray(p['mount_positions'], dtype=float)
+        if flat.size % 3:
+            raise ParameterError(_key('mount_positions'), 'x, y, z per mount (a multiple of '
+                                 '3 values)', list(p['mount_positions']))
+        offsets = flat.reshape(-1, 3)
+    else:
+        offsets = default_mount_positions(footprint, t, p['mount_inset'])
+    n = offsets.shape[0]
+    if n < 3:
+        raise ParameterError(_key('mount_positions'), 'at least 3 mounts (9 values)',
+                             list(p['mount_positions']))
+    if len(names) != n:
+        raise ParameterError(_key('mount_names'), f'{n} names (one per mount)', list(names))
+    if len(set(names)) != n or any((not m) or (',' in m) or (m != m.strip()) for m in names):
+        raise ParameterError(_key('mount_names'), 'unique non-empty names without commas or '
+                             'blanks', list(names))
+    tol = 1e-9
+    if np.any(np.abs(offsets[:, 0]) > L / 2 + tol) or np.any(np.abs(offsets[:, 1]) > W / 2 + tol):
+        raise ParameterError(_key('mount_positions'), f'mounts inside the footprint '
+                             f'(|x| <= {L / 2:g} m, |y| <= {W / 2:g} m)', offsets.tolist())
+    k = _per_mount(p, 'mount_stiffness', n) + _per_mount(p, 'mount_bolt_stiffness', n)
+    c = _per_mount(p, 'mount_damping', n) + _per_mount(p, 'mount_bolt_damping', n)
+    mass = p['component_mass'] or p['component_density'] * L * W * t
+    Iv = np.asarray(p['component_inertia'], dtype=float)
+    if np.all(Iv == 0):
+        inertia = plate_inertia(mass, footprint, t)
+    else:
+        a, b, cc = Iv
+        if np.any(Iv <= 0) or a + b < cc * (1 - 1e-12) or b + cc < a * (1 - 1e-12) or \
+                a + cc < b * (1 - 1e-12):
+            raise ParameterError(_key('component_inertia'), 'all three positive (or all 0 for '
+                                 'the plate) and satisfying Ixx + Iyy >= Izz etc.', list(Iv))
+        inertia = np.diag(Iv)
+    outline = body_outline(p, vehicle_params)
+    cg = component_cg(p['location'], outline, footprint, offsets, p['location_xyz'])
+    cp = ComponentParams(mass=float(mass), inertia=inertia, cg=cg, mount_names=names,
+                         mount_offsets=offsets, mount_stiffness=k, mount_damping=c,
+                         footprint=footprint, thickness=t, density=mass / (L * W * t),
+                         location=p['location'], outline=outline, gravity=p['gravity'],
+                         bolt_diameter=p['bolt_diameter'],
+                         bolt_head_diameter=p['bolt_head_diameter'])
+    Kmat = stiffness_matrix(cp)
+    if np.linalg.eigvalsh(Kmat).min() <= 1e-9 * np.abs(Kmat).max():
+        raise ParameterError(_key('mount_stiffness'), 'mounts that restrain all six rigid-body '
+                             'motions (a positive-definite 6x6 stiffness; check zero axes or '
+                             'collinear mount_positions)', list(p['mount_stiffness']))
+    return cp
+
+
+# --- kinematics and 6x6 matrices ---------------------------------------------------------------
+
+def _skew(r) -> np.ndarray:
+    x, y, z = (float(v) for v in r)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def point_matrix(p) -> np.ndarray:
+    """``G(p) = [I, -[p]x]`` (3, 6): rigid motion (t, omega) at a CG -> displacement ``t +
+    omega x p`` of the point ``p`` [m] relative to it."""
+    return np.hstack([np.eye(3), -_skew(p)])
+
+
+def transport(r) -> np.ndarray:
+    """``T(r) = [[I, -[r]x], [0, I]]`` (6, 6): rigid motion at the body CG -> at the point r."""
+    T = np.eye(6)
+    T[:3, 3:] = -_skew(r)
+    return T
+
+
+def body_input_matrix() -> np.ndarray:
+    """``S`` (6, 3): body (heave, pitch, roll) -> 6-vector (x, y, z, roll, pitch, yaw)."""
+    S = np.zeros((6, 3))
+    S[2, 0] = 1.0   # heave -> z
+    S[4, 1] = 1.0   # pitch -> rotation about y
+    S[3, 2] = 1.0   # roll -> rotation about x
+    return S
+
+
+def mass_matrix(cp: ComponentParams) -> np.ndarray:
+    """``M = blockdiag(m I3, J)`` (6, 6) [kg, kg m^2] about the component CG."""
+    M = np.zeros((6, 6))
+    M[:3, :3] = cp.mass * np.eye(3)
+    M[3:, 3:] = cp.inertia
+    return M
+
+
+def _assemble(cp: ComponentParams, coef: np.ndarray) -> np.ndarray:
+    out = np.zeros((6, 6))
+    for p, kc in zip(cp.mount_offsets, coef):
+        G = point_matrix(p)
+        out += G.T @ (kc[:, None] * G)
+    return out
+
+
+def stiffness_matrix(cp: ComponentParams) -> np.ndarray:
+    """``K = sum_i G(p_i)^T K_i G(p_i)`` (6, 6) [N/m, N, N m/rad] about the component CG."""
+    return _assemble(cp, cp.mount_stiffness)
+
+
+def damping_matrix(cp: ComponentParams) -> np.ndarray:
+    """``C = sum_i G(p_i)^T R_i G(p_i)`` (6, 6) [N s/m, N s, N m s/rad]."""
+    return _assemble(cp, cp.mount_damping)
+
+
+def _force_rows(cp: ComponentParams) -> Tuple[np.ndarray, np.ndarray]:
+    """(3N, 6) maps of relative displacement / velocity -> mount forces on the component."""
+    Fk = np.vstack([-(k[:, None] * point_matrix(p))
+                    for p, k in zip(cp.mount_offsets, cp.mount_stiffness)])
+    Fc = np.vstack([-(c[:, None] * point_matrix(p))
+                    for p, c in zip(cp.mount_offsets, cp.mount_damping)])
+    return Fk, Fc
+
+
+def component_model(cp: ComponentParams) -> StateSpace:
+    """The base-excited 6-DOF component as a StateSpace.
+
+    States ``z`` (x, y, z [m], roll, pitch, yaw [rad] of the component relative to the
+    body-fixed frame) and their rates; inputs ``heave_acc`` [m/s^2], ``pitch_acc``,
+    ``roll_acc`` [rad/s^2] (body accelerations at the body CG); outputs ``fx_<m>, fy_<m>,
+    fz_<m>`` [N], the dynamic force of each mount on the component (no static preload).
+    """
+    M, K, C = mass_matrix(cp), stiffness_matrix(cp), damping_matrix(cp)
+    Minv = np.linalg.inv(M)
+    A = np.zeros((12, 12))
+    A[:6, 6:] = np.eye(6)
+    A[6:, :6] = -Minv @ K
+    A[6:, 6:] = -Minv @ C
+    B = np.zeros((12, 3))
+    B[6:, :] = -transport(cp.cg) @ body_input_matrix()
+    Fk, Fc = _force_rows(cp)
+    Cout = np.hstack([Fk, Fc])
+    states = tuple(f'component_{d}' for d in DOF_NAMES) + \
+        tuple(f'component_{d}_rate' for d in DOF_NAMES)
+    units = ('m',) * 3 + ('rad',) * 3 + ('m/s',) * 3 + ('rad/s',) * 3
+    outputs = mount_force_channels(cp.mount_names)[1:]
+    return StateSpace(A, B, Cout, np.zeros((Cout.shape[0], 3)), states,
+                      ('heave_acc', 'pitch_acc', 'roll_acc'), outputs, units,
+                      ('m/s^2', 'rad/s^2', 'rad/s^2'), ('N',) * len(outputs))
+
+
+def static_mount_forces(cp: ComponentParams) -> np.ndarray:
+    """Static preload (N, 3) [N] of each mount on the component under gravity ``cp.gravity``.
+
+    Gravity is equivalent to an upward body acceleration ``g``: ``K z_s = -M T S (g, 0, 0)``.
+    """
+    if cp.gravity == 0:
+        return np.zeros((cp.n_mounts, 3))
+    rhs = -mass_matrix(cp) @ transport(cp.cg) @ body_input_matrix() @ np.array(
+        [cp.gravity, 0.0, 0.0])
+    z_s = np.linalg.solve(stiffness_matrix(cp), rhs)
+    Fk, _ = _force_rows(cp)
+    return (Fk @ z_s).reshape(-1, 3)
+
+
+# --- modal analysis ---------------------------------------------------------------------------
+
+def _label(fractions: np.ndarray) -> str:
+    order = np.argsort(fractions)[::-1]
+    parts = [DOF_NAMES[order[0]]]
+    if fractions[order[1]] >= 0.2:
+        parts.append(DOF_NAMES[order[1]])
+    return 'mount ' + '+'.join(parts)
+
+
+def _align_degenerate(w2: np.ndarray, Phi: np.ndarray, M: np.ndarray,
+                      rtol: float = 1e-8) -> np.ndarray:
+    """Within each cluster of equal eigenvalues pick the M-orthonormal basis closest to the
+    coordinate axes (a symmetric layout has equal x and y modes; eigh's basis is arbitrary)."""
+    Phi = Phi.copy()
+    i = 0
+    while i < len(w2):
+        j = i + 1
+        while j < len(w2) and abs(w2[j] - w2[i]) <= rtol * max(abs(w2[i]), 1e-300):
+            j += 1
+        if j - i > 1:
+            Q = Phi[:, i:j]
+            P = Q @ Q.T @ M              # M-orthogonal projector onto the cluster
+            basis = []
+            candidates = list(range(6))
+            for _ in range(j - i):
+                best, best_v, best_n = None, None, -1.0
+                for c in candidates:
+                    v = P[:, c].copy()
+                    for b in basis:
+                        v -= (b @ M @ v) * b
+                    nrm = float(np.sqrt(max(v @ M @ v, 0.0)))
+                    if nrm > best_n + 1e-12:
+                        best, best_v, best_n = c, v, nrm
+                candidates.remove(best)
+                basis.append(best_v / best_n)
+            Phi[:, i:j] = np.column_stack(basis)
+        i = j
+    return Phi
+
+
+def mount_modes(cp: ComponentParams) -> List[Dict[str, Any]]:
+    """The six rigid-body modes of the component on its mounts, sorted by frequency.
+
+    Undamped natural frequencies and mode shapes from ``K phi = w^2 M phi``
+    (``scipy.linalg.eigh``); damping ratio and damped eigenvalue from the damped state matrix,
+    each complex mode matched to an undamped one by the modal assurance criterion (for
+    non-proportional damping the damped mode shapes differ slightly). ``decoupling`` gives each
+    coordinate's share of the modal kinetic energy (``|phi_j (M phi)_j| / sum``); the label
+    names the dominant coordinate(s).
+
+    Returns
+    -------
+    list of dict
+        ``frequency_hz`` (undamped), ``damped_frequency_hz``, ``damping_ratio``,
+        ``eigenvalue`` [re, im] (1/s), ``label``, ``shape`` (mass-normalised coordinates
+        x, y, z [m], roll, pitch, yaw [rad]), ``mount_displacement`` ({mount: [dx, dy, dz]}
+        of that shape), ``decoupling`` ({coordinate: energy fraction}), ``source`` 'mount'.
+    """
+    M, K, C = mass_matrix(cp), stiffness_matrix(cp), damping_matrix(cp)
+    w2, Phi = scipy.linalg.eigh(K, M)
+    Phi = _align_degenerate(w2, Phi, M)
+    omega = np.sqrt(np.clip(w2, 0.0, None))
+    # Damped modes of the first-order system.
+    model = component_model(cp)
+    lam, V = np.linalg.eig(model.A)
+    upper = lam.imag > 0
+    lam_u, V_u = lam[upper], V[:6, upper]
+    damp = np.full(6, np.nan)
+    eig = [None] * 6
+    if lam_u.size:
+        mac = np.zeros((6, lam_u.size))
+        for i in range(6):
+            for j in range(lam_u.size):
+                num = abs(np.vdot(Phi[:, i], M @ V_u[:, j])) ** 2
+                den = (Phi[:, i] @ M @ Phi[:, i]) * np.real(np.vdot(V_u[:, j], M @ V_u[:, j]))
+                mac[i, j] = num / den
+        rows, cols = scipy.optimize.linear_sum_assignment(-mac)
+        for i, j in zip(rows, cols):
+            damp[i] = -lam_u[j].real / abs(lam_u[j])
+            eig[i] = lam_u[j]
+    modes = []
+    for i in range(6):
+        phi = Phi[:, i]
+        if np.isnan(damp[i]):   # overdamped: modal projection estimate
+            damp[i] = float(phi @ C @ phi) / (2 * omega[i])
+        big = np.argmax(np.abs(phi))
+        phi = phi * np.sign(phi[big])
+        frac = np.abs(phi * (M @ phi))
+        frac = frac / frac.sum()
+        lam_i = eig[i] if eig[i] is not None else complex(-damp[i] * omega[i], 0.0)
+        disp = {m: (point_matrix(p) @ phi).tolist() for m, p in zip(cp.mount_names,
+                                                                     cp.mount_offsets)}
+        modes.append({
+            'frequency_hz': float(omega[i] / (2 * np.pi)),
+            'damped_frequency_hz': float(abs(lam_i.imag) / (2 * np.pi)),
+            'damping_ratio': float(damp[i]),
+            'eigenvalue': [float(lam_i.real), float(lam_i.imag)],
+            'label': _label(frac),
+            'shape': {d: float(v) for d, v in zip(DOF_NAMES, phi)},
+            'mount_displacement': disp,
+            'decoupling': {d: float(v) for d, v in zip(DOF_NAMES, frac)},
+            'source': 'mount',
+        })
+    modes.sort(key=lambda m: m['frequency_hz'])
+    return modes
+
+
+def component_modes(params_tree: Mapping[str, Mapping[str, Any]]) -> List[Dict[str, Any]]:
+    """Mount modes of the component configured in a params tree ``{node_name: section}``.
+
+    Uses ``params_tree['mount_force']`` and, if present, ``params_tree['vehicle_sim']`` (body
+    outline). Called by ``suspension-fatigue modes`` when a ``mount_force`` section exists.
+    """
+    if NODE not in params_tree:
+        raise ParameterError(NODE, 'a mount_force section in the params file', 'none')
+    vehicle = params_tree['vehicle_sim'] if 'vehicle_sim' in params_tree else None
+    return mount_modes(component_params_from_dict(params_tree[NODE], vehicle))
