@@ -3,7 +3,21 @@
 # Each section is validated by its node's schema (unknown keys are an error).
 
 road_profile:
-  ros__parameters: {}
+  ros__parameters:
+    # Thesis ch. 4: a rough road (ISO 8608 class D, see docs/road.md) at 60 km/h.
+    road_class: D
+    speed_kmh: 60.0
+    seed: 1
+    dt: 0.001                  # s
+    block_size: 500            # samples per /road/profile block
+    duration: 60.0             # s (0 = endless)
+    two_track: correlated      # identical = the thesis' ergodic road (no roll input)
+    input: random
+    wheelbase: 2.8             # m = corner_x front (1.15) - rear (-1.65), thesis eq. 4.6
+    track_width: 1.0           # m = corner_y left (0.5) - right (-0.5)
+    real_time_factor: 0.0      # 0 = as fast as the flow window allows
+    max_blocks_in_flight: 8
+    flow_consumers: [fatigue, recorder]
 
 vehicle_sim:
   ros__parameters:
@@ -25,10 +39,40 @@ vehicle_sim:
     seat_y: 0.0
 
 mount_force:
-  ros__parameters: {}
+  ros__parameters:
+    # The component (thesis 3.6, 5.3.8): a 0.4 x 0.3 x 0.003 m steel plate (7850 kg/m^3,
+    # 2.83 kg) on four rubber mounts at its corners, 25 mm in from the edges. docs/mounts.md.
+    location: cg               # corner | front | cg | center | custom (thesis sec. 5.2)
+    location_xyz: [0.0, 0.0, 0.2515]   # m, component CG in the body frame (custom only)
+    component_mass: 0.0        # kg; 0 = the plate: density x length x width x thickness
+    component_inertia: [0.0, 0.0, 0.0] # kg m^2 [Ixx, Iyy, Izz] about its CG; 0 = uniform plate
+    component_density: 7850.0  # kg/m^3
+    component_footprint: [0.4, 0.3]    # m, length (x), width (y)
+    component_thickness: 0.003 # m
+    mount_names: [fl, fr, rl, rr]
+    mount_positions: []        # m, x,y,z per mount from the component CG; [] = inset corners
+    mount_inset: 0.025         # m
+    mount_stiffness: [7000.0, 7000.0, 17500.0]   # N/m per mount: vertical mount mode 25 Hz
+    mount_damping: [14.0, 14.0, 22.0]            # N s/m: damping ratio ~0.1
+    mount_bolt_stiffness: [0.0, 0.0, 0.0]        # N/m in parallel (eq. 3.2)
+    mount_bolt_damping: [0.0, 0.0, 0.0]          # N s/m in parallel (eq. 3.1)
+    bolt_diameter: 0.010       # m (thesis sec. 5.3.8)
+    bolt_head_diameter: 0.015  # m
+    body_length: 4.3           # m, body outline
+    body_width: 1.7            # m
+    body_front_overhang: 0.85  # m, front edge ahead of the front axle
+    attachment_height: 0.25    # m, mounting surface above the body CG
+    gravity: 9.80665           # m/s^2, static preload of the mounts (0 = dynamic only)
+    dt: 0.001                  # s, step of /vehicle/body_motion
+    wrench_decimation: 50      # WrenchStamped every 50 samples (20 Hz at dt = 1 ms)
 
 fatigue:
   ros__parameters: {}
 
 recorder:
-  ros__parameters: {}
+  ros__parameters:
+    output_dir: ''           # bag directory; empty: rosbag2_<date-time> in the working dir
+    flush_period: 0.5        # s, <= 1: a SIGKILL loses at most this much data
+    chunk_size: 786432       # bytes per MCAP chunk at most (a flush closes it sooner)
+    # topics: default = every topic of docs/architecture.md + /clock + /diagnostics;
+    # entries 'name' or 'name:pkg/msg/Type'

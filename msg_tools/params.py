@@ -164,9 +164,17 @@ class ParamSchema:
         return {p.name: p.default for p in self.params}
 
     def validate(self, values: Optional[Mapping[str, Any]] = None,
-                 ignore: Iterable[str] = ('use_sim_time',)) -> Dict[str, Any]:
-        """Defaults overlaid by ``values``, each checked; unknown keys are an error."""
-        values = dict(values or {})
+                 ignore: Iterable[str] = ('use_sim_time',),
+                 shared: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+        """Defaults overlaid by ``shared`` then ``values``, each checked.
+
+        Unknown keys in ``values`` (the node's own section) are an error; keys of ``shared``
+        (the params file's ``/**`` section, e.g. ``dt``) that this schema does not declare
+        are ignored, since they belong to other nodes.
+        """
+        merged = {k: v for k, v in (shared or {}).items() if k in self.names()}
+        merged.update(values or {})
+        values = merged
         ignore = set(ignore)
         known = set(self.names())
         for key in values:
