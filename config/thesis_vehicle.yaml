@@ -67,7 +67,19 @@ mount_force:
     wrench_decimation: 50      # WrenchStamped every 50 samples (20 Hz at dt = 1 ms)
 
 fatigue:
-  ros__parameters: {}
+  ros__parameters:
+    stress_source: plate_fe          # plate_fe | influence_file
+    equivalent_stress: signed_von_mises
+    surfaces: both
+    stress_concentration: 1.0        # Kt at the bolt holes
+    material: AISI1040               # thesis Table 5-1 (or a YAML file path)
+    mean_stress: goodman             # thesis eq. 5.5
+    sn_extension: none               # pure Basquin, as the thesis
+    residue: half                    # ASTM half cycles; repeat = life in repetitions B_f
+    dt: 0.001                        # s, the road stream's step
+    speed_kmh: 60.0                  # life in km (the road's constant speed)
+    checkpoint_file: ''
+    checkpoint_period: 10.0          # s
 
 recorder:
   ros__parameters:

@@ -57,7 +57,7 @@ FATIGUE_STRESS_DEFAULTS = {
     'plate_youngs_modulus': 200e9,
     'plate_poisson': 0.3,
     'plate_density': 7850.0,
-    'plate_mesh_size': 0.005,
+    'plate_mesh_size': 0.01,
 }
 
 #: Defaults of the ``mount_force`` parameters used here (the mounts engineer owns them).
@@ -66,6 +66,9 @@ MOUNT_DEFAULTS = {
     'component_thickness': 0.003,
     'mount_positions': (),
     'mount_names': ('fl', 'fr', 'rl', 'rr'),
+    'mount_inset': 0.025,
+    'bolt_diameter': 0.010,
+    'bolt_head_diameter': 0.015,
 }
 
 
@@ -307,7 +310,9 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
     mount_params : mapping
         Validated ``mount_force`` section; keys used: ``component_footprint`` ([length_x,
         width_y] m), ``component_thickness`` (m), ``mount_positions`` (flattened x, y, z per
-        mount, m; empty = default layout), ``mount_names``.
+        mount, m; empty = default layout), ``mount_names``, ``mount_inset`` (m),
+        ``bolt_diameter`` and ``bolt_head_diameter`` (m). Missing keys take the mounts
+        schema's defaults (0.4 x 0.3 x 0.003 m plate, 25 mm inset, 10 / 15 mm bolt).
 
     Returns
     -------
@@ -336,7 +341,11 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
             density=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_density')),
             mesh_size=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_mesh_size')),
             extra_probes=tuple(_param(fp, FATIGUE_STRESS_DEFAULTS, 'extra_probes')),
-            kt=kt)
+            kt=kt,
+            mount_inset=float(_param(mount_params, MOUNT_DEFAULTS, 'mount_inset')),
+            bolt_diameter=float(_param(mount_params, MOUNT_DEFAULTS, 'bolt_diameter')),
+            bolt_head_diameter=float(_param(mount_params, MOUNT_DEFAULTS,
+                                            'bolt_head_diameter')))
     elif source == 'influence_file':
         from . import influence_io
         path = _param(fp, FATIGUE_STRESS_DEFAULTS, 'influence_file')

@@ -582,7 +582,6 @@ def recover_bag(path, out=None) -> RecoveryReport:
     complete = False
     corrupt = 0
     good_end = len(_MAGIC)
-    header: Optional[Header] = None
 
     with open(src, 'rb') as f_in, open(tmp, 'wb') as f_out:
         writer = Writer(f_out, compression=CompressionType.NONE)
@@ -631,7 +630,6 @@ def recover_bag(path, out=None) -> RecoveryReport:
 
         for record, end in _records(f_in):
             if isinstance(record, Header):
-                header = record
                 start(record.profile or PROFILE, record.library or LIBRARY)
                 good_end = end
                 continue
@@ -653,7 +651,6 @@ def recover_bag(path, out=None) -> RecoveryReport:
             good_end = end
         start()
         writer.finish()
-    del header
     final = dst_dir / dst_name
     os.replace(tmp, final)
     infos = list(topics.values())
@@ -813,7 +810,11 @@ def parse_topic_entry(entry: str) -> Tuple[str, Optional[str]]:
     if not name or ' ' in name:
         raise ParameterError('recorder.topics', "entries 'name' or 'name:pkg/msg/Type'", entry)
     if sep:
-        return name, normalize_type_name(type_name)
+        try:
+            return name, normalize_type_name(type_name)
+        except ParameterError:
+            raise ParameterError('recorder.topics', "entries 'name' or 'name:pkg/msg/Type'",
+                                 entry) from None
     return name, known_topic_type(name)
 
 

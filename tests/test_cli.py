@@ -16,6 +16,8 @@ def test_help_lists_subcommands(capsys):
 
 def test_every_subcommand_module_imports():
     for info in pkgutil.iter_modules(commands.__path__):
+        if info.name.startswith('_'):
+            continue                     # helpers shared by subcommands
         mod = importlib.import_module(f'{commands.__name__}.{info.name}')
         assert isinstance(mod.NAME, str) and mod.HELP and callable(mod.run), info.name
 

@@ -104,6 +104,21 @@ def test_colcon_install_layout(colcon_install):
         assert (prefix / 'lib' / PKG / exe).is_file(), exe
 
 
+def _tiny_bag(path):
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    from msg_tools.bag import BagWriter
+    from msg_tools.blocks import to_block
+    with BagWriter(path) as bag:
+        bag.add_topic('/road/profile', 'std_msgs/msg/Float64MultiArray')
+        for k in range(3):
+            s = np.column_stack([(k * 10 + np.arange(10)) * 0.001, np.zeros(10)])
+            bag.write('/road/profile', serialize_message(to_block(s, ('t', 'x'))),
+                      log_time_ns=k * 10_000_000)
+    return path
+
+
 def _module_exists(target):
     return importlib.util.find_spec(target.split(':')[0]) is not None
 
@@ -117,7 +132,12 @@ def test_ros2_run_finds_and_starts_node(colcon_install, ros_env, exe, tmp_path):
     assert path == colcon_install / PKG / 'lib' / PKG / exe
     assert os.access(path, os.X_OK)
     params = colcon_install / PKG / 'share' / PKG / 'config' / 'thesis_vehicle.yaml'
-    proc = subprocess.Popen([str(path), '--ros-args', '--params-file', str(params)],
+    extra = []
+    if exe == 'replay':                 # replay needs a bag to play: a tiny one
+        extra = ['-p', f'bag:={_tiny_bag(tmp_path / "bag")}', '-p', 'rate:=0.001']
+    elif exe == 'recorder':
+        extra = ['-p', f'output_dir:={tmp_path / "rec"}']
+    proc = subprocess.Popen([str(path), '--ros-args', '--params-file', str(params)] + extra,
                             env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     seen = []

@@ -152,3 +152,18 @@ def test_from_params_influence_file(tmp_path):
     with pytest.raises(ParameterError, match='fatigue.surfaces'):
         stress_model_from_params({'stress_source': 'influence_file',
                                   'influence_file': str(path), 'surfaces': 'middle'}, {})
+
+
+def test_from_validated_schemas_uses_mount_geometry():
+    """The real schemas (fatigue, mount_force): one source of truth for the component."""
+    pipeline = pytest.importorskip('fatigue_node.pipeline')
+    component = pytest.importorskip('suspension_sim.component')
+    fp = pipeline.FATIGUE_SCHEMA.validate({'plate_mesh_size': 0.02})
+    mp = component.MOUNT_FORCE_SCHEMA.validate({})
+    m = stress_model_from_params(fp, mp)
+    assert m.force_channels == component.mount_force_channels(mp['mount_names'])[1:]
+    mp2 = component.MOUNT_FORCE_SCHEMA.validate({'component_footprint': [0.5, 0.3]})
+    m2 = stress_model_from_params(fp, mp2)
+    np.testing.assert_allclose(m2.probe_xy[0], [0.25 - mp['mount_inset'] + 0.015,
+                                                0.15 - mp['mount_inset']])
+    assert not np.allclose(m2.H, m.H)

@@ -1,0 +1,281 @@
+"""``recorder`` node: raw subscriptions to the pipeline topics -> a crash-safe rosbag2 MCAP bag.
+
+Subscribes (raw CDR, no deserialisation) to every topic of ``topics`` and writes each message
+as received through :class:`msg_tools.bag.BagWriter`: a rosbag2-layout bag (``metadata.yaml``
+v9 + one ``.mcap``, profile ros2, ros2msg schemas, cdr, offered QoS, type hashes) that standard
+ROS 2 tooling and the ``rosbags`` package read. The bag is flushed at least every
+``flush_period`` s, so a SIGKILL loses at most that much; ``suspension-fatigue recover BAG``
+makes such a bag valid again. On a normal shutdown the bag is closed (summary, footer,
+``metadata.yaml``).
+
+Topics
+------
+Subscribed (``topics`` parameter; default every topic of docs/architecture.md):
+    pipeline block streams (std_msgs/Float64MultiArray) and /diagnostics: RELIABLE, KEEP_LAST 64;
+    /clock, vehicle/odometry, mounts/wrench/*: BEST_EFFORT, KEEP_LAST 64.
+    The QoS is then adapted to the publishers actually present (a best-effort publisher on a
+    contract-reliable topic, transient-local publishers), and the publishers' offered QoS is
+    stored in the bag. A topic of unknown type is subscribed once a publisher is discovered.
+Published:
+    ``pipeline/ack`` (diagnostic_msgs/KeyValue, key ``recorder``, RELIABLE, KEEP_LAST 64):
+    after each ``fatigue/damage`` block is written, the time [s] of its last sample.
+    ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, RELIABLE, KEEP_LAST 50), 1 Hz: messages
+    written, flushes, bad damage blocks dropped from acknowledgement.
+
+Parameters
+----------
+output_dir : str
+    Bag directory to create (empty: ``rosbag2_<date-time>`` in the working directory).
+flush_period : float, s, (0, 1]
+    Maximum time between flushes (default 0.5 s).
+chunk_size : int, bytes, >= 1024
+    MCAP chunk size limit.
+topics : str[]
+    ``'name'`` or ``'name:pkg/msg/Type'``.
+"""
+from __future__ import annotations
+
+import datetime
+import importlib
+from pathlib import Path
+from typing import Callable, Dict, List, Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray
+
+from msg_tools.bag import BEST_EFFORT_TOPICS, DAMAGE_TOPIC, RECORDER_SCHEMA, BagWriter, \
+    parse_topic_entry, qos_profile
+from msg_tools.blocks import from_block
+from msg_tools.errors import BlockError, ParameterError
+from msg_tools.nodes.flow import AckPublisher
+from msg_tools.nodes.ros_params import declare_schema
+
+NODE_NAME = 'recorder'
+#: Subscription depth: a recorder must keep up, and 64 matches the pipeline streams' depth.
+SUBSCRIPTION_DEPTH = 64
+#: /diagnostics: reliable, depth 50 (the contract for /diagnostics).
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                             reliability=ReliabilityPolicy.RELIABLE)
+GRAPH_PERIOD = 0.5      # s between graph checks (QoS adaptation, topics of unknown type)
+DIAGNOSTICS_PERIOD = 1.0
+
+
+def message_class(type_name: str, parameter: str = 'recorder.topics'):
+    """The Python message class of ``pkg/msg/Type``; ParameterError if it is not installed."""
+    pkg, _, name = type_name.split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ParameterError(parameter, 'an installed message type', type_name) from None
+
+
+def qos_to_dict(qos) -> dict:
+    """An rclpy QoSProfile (as offered by a discovered publisher) -> rosbag2 v9 dict."""
+    def ns(duration):
+        value = int(duration.nanoseconds)
+        return None if value >= 2 ** 63 - 1 else value
+    return qos_profile(
+        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
+        history=qos.history.name.lower(), depth=int(qos.depth), deadline_ns=ns(qos.deadline),
+        lifespan_ns=ns(qos.lifespan), liveliness=qos.liveliness.name.lower(),
+        liveliness_lease_duration_ns=ns(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def contract_qos(name: str) -> QoSProfile:
+    """Subscription QoS of a topic by contract (see module docstring)."""
+    best_effort = name.lstrip('/') in BEST_EFFORT_TOPICS
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
+                      else ReliabilityPolicy.RELIABLE)
+
+
+def adapted_qos(publisher_qos: List[QoSProfile]) -> QoSProfile:
+    """A subscription QoS compatible with every publisher (how rosbag2 adapts).
+
+    Reliable only if every publisher is reliable; transient-local only if every publisher is.
+    """
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in publisher_qos)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in publisher_qos)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _compatible(sub: QoSProfile, publisher_qos: List[QoSProfile]) -> bool:
+    for q in publisher_qos:
+        if sub.reliability == ReliabilityPolicy.RELIABLE and \
+                q.reliability != ReliabilityPolicy.RELIABLE:
+            return False
+        if sub.durability == DurabilityPolicy.TRANSIENT_LOCAL and \
+                q.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+            return False
+    return True
+
+
+def default_output_dir() -> str:
+    """``rosbag2_YYYY_MM_DD-HH_MM_SS`` (rosbag2's default bag name)."""
+    return datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+class Recorder(Node):
+    """Record the pipeline topics into a crash-safe rosbag2 MCAP bag (see module docstring).
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+    parameter_overrides : list of rclpy.parameter.Parameter, optional
+    bag_factory : callable, optional
+        ``bag_factory(path, flush_period, chunk_size) -> BagWriter`` (injected by tests).
+    """
+
+    def __init__(self, context=None, parameter_overrides=None,
+                 bag_factory: Optional[Callable[..., BagWriter]] = None):
+        self.bag: Optional[BagWriter] = None     # destroy_node may run if construction fails
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.params = declare_schema(self, RECORDER_SCHEMA)
+        self._types: Dict[str, Optional[str]] = {}
+        contract: Dict[str, QoSProfile] = {}
+        for name, type_name in (parse_topic_entry(e) for e in self.params['topics']):
+            if type_name is not None:
+                message_class(type_name)         # fail before the bag exists
+            resolved = self.resolve_topic_name(name)
+            self._types[resolved] = type_name
+            contract[resolved] = contract_qos(name)
+        out = self.params['output_dir'] or default_output_dir()
+        factory = bag_factory or BagWriter
+        self.bag = factory(Path(out), flush_period=self.params['flush_period'],
+                           chunk_size=self.params['chunk_size'])
+        self.bag_path = self.bag.path
+        self._subs: Dict[str, object] = {}
+        self._sub_qos: Dict[str, QoSProfile] = {}
+        self._damage_topic = self.resolve_topic_name(DAMAGE_TOPIC)
+        self.ack = AckPublisher(self, NODE_NAME)
+        self.bad_damage_blocks = 0
+        self.write_errors = 0
+        for resolved, type_name in self._types.items():
+            if type_name is not None:
+                self._subscribe(resolved, contract[resolved])
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        # Flushing from a timer bounds the loss after SIGKILL even when no message arrives.
+        self.create_timer(self.params['flush_period'] / 2.0, self.flush_callback)
+        self.create_timer(GRAPH_PERIOD, self.graph_callback)
+        self.create_timer(DIAGNOSTICS_PERIOD, self.diagnostics_callback)
+        self.get_logger().info(f'{NODE_NAME} ready')
+        self.get_logger().info(f'recording {len(self._types)} topic(s) to {self.bag_path}')
+
+    # -- subscriptions --------------------------------------------------------------------
+    def _subscribe(self, topic: str, qos: QoSProfile) -> None:
+        old = self._subs.pop(topic, None)
+        if old is not None:
+            self.destroy_subscription(old)
+        self._subs[topic] = self.create_subscription(
+            message_class(self._types[topic]), topic, self._make_callback(topic), qos, raw=True)
+        self._sub_qos[topic] = qos
+
+    def _make_callback(self, topic: str):
+        def message_callback(data, info):
+            self._on_message(topic, data, info)
+        return message_callback
+
+    def _on_message(self, topic: str, data: bytes, info) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        try:
+            if topic not in self.bag.topics:
+                self.bag.add_topic(topic, self._types[topic], self._offered_qos(topic))
+            publish_ns = int(info['source_timestamp']) if info else now_ns
+            self.bag.write(topic, data, now_ns, publish_ns or now_ns)
+        except (OSError, ValueError) as exc:
+            self.write_errors += 1
+            self.get_logger().error(f'cannot write {topic}: {exc}', throttle_duration_sec=5.0)
+            return
+        if topic == self._damage_topic:
+            self._ack_damage(data)
+
+    def _ack_damage(self, data: bytes) -> None:
+        try:
+            block = from_block(deserialize_message(data, Float64MultiArray))
+        except BlockError as exc:
+            self.bad_damage_blocks += 1
+            self.get_logger().warning(f'damage block not acknowledged: {exc}',
+                                      throttle_duration_sec=5.0)
+            return
+        self.ack.ack(float(block.t[-1]))
+
+    def _offered_qos(self, topic: str) -> list:
+        return [qos_to_dict(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+
+    # -- timers ---------------------------------------------------------------------------
+    def flush_callback(self) -> None:
+        try:
+            self.bag.flush_if_due()
+        except (OSError, ValueError) as exc:
+            self.write_errors += 1
+            self.get_logger().error(f'cannot flush the bag: {exc}', throttle_duration_sec=5.0)
+
+    def graph_callback(self) -> None:
+        """Subscribe topics of unknown type once published; adapt QoS to the publishers."""
+        for topic, type_name in self._types.items():
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            if type_name is None:
+                self._types[topic] = infos[0].topic_type
+                self._subscribe(topic, adapted_qos([i.qos_profile for i in infos]))
+                self.get_logger().info(f'recording {topic} ({infos[0].topic_type})')
+            elif not _compatible(self._sub_qos[topic], [i.qos_profile for i in infos]):
+                self._subscribe(topic, adapted_qos([i.qos_profile for i in infos]))
+                self.get_logger().info(f'{topic}: subscription QoS adapted to its publishers')
+
+    def diagnostics_callback(self) -> None:
+        status = DiagnosticStatus(
+            name=f'{self.get_name()}', hardware_id='',
+            level=DiagnosticStatus.OK if not (self.bad_damage_blocks or self.write_errors)
+            else DiagnosticStatus.WARN,
+            message='recording' if not self.write_errors else 'write errors')
+        status.values = [
+            KeyValue(key='bag', value=str(self.bag_path)),
+            KeyValue(key='messages_written', value=str(self.bag.message_count)),
+            KeyValue(key='flushes', value=str(self.bag.flush_count)),
+            KeyValue(key='bad_damage_blocks', value=str(self.bad_damage_blocks)),
+            KeyValue(key='write_errors', value=str(self.write_errors)),
+        ]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    # -- shutdown -------------------------------------------------------------------------
+    def close_bag(self) -> None:
+        """Write the summary, footer and metadata.yaml (idempotent)."""
+        if self.bag is not None and not self.bag.closed:
+            self.bag.close()
+            self.get_logger().info(f'{self.bag.message_count} message(s) written to '
+                                   f'{self.bag_path}')
+
+    def destroy_node(self):
+        self.close_bag()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Recorder()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':  # pragma: no cover
+    main()

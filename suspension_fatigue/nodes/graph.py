@@ -1,0 +1,291 @@
+"""Run the whole node graph in one process (one executor) or as separate processes.
+
+One process: ``road_profile``, ``vehicle_sim``, ``mount_force``, ``fatigue`` and ``recorder``
+are created on one private rclpy Context and spun by one executor until the source has
+published its whole duration and both tail consumers (fatigue, recorder) have acknowledged its
+last sample. Flow control (``msg_tools.nodes.flow``) keeps every queue bounded, so no block is
+lost at any real-time factor.
+
+Several processes: the same nodes as console scripts with one params file; this process
+watches the graph, starts the source with ``road_profile/start`` once every pipeline topic has
+matched, and listens to ``fatigue/damage`` for the result.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from msg_tools.errors import SuspensionFatigueError
+
+__all__ = ['GraphError', 'parameter_overrides', 'run_one_process', 'run_multi_process',
+           'PIPELINE_TOPICS']
+
+#: Topic -> (publisher node, subscriber nodes) of the pipeline (for graph matching checks).
+PIPELINE_TOPICS = {
+    '/road/profile': ('road_profile', ('vehicle_sim', 'recorder')),
+    '/vehicle/body_motion': ('vehicle_sim', ('mount_force', 'recorder')),
+    '/mounts/forces': ('mount_force', ('fatigue', 'recorder')),
+    '/fatigue/damage': ('fatigue', ('recorder',)),
+    '/pipeline/ack': (None, ('road_profile',)),
+}
+
+
+class GraphError(SuspensionFatigueError, RuntimeError):
+    """The graph stalled, a node failed, or the run did not complete."""
+
+
+def parameter_overrides(section: Dict) -> List[Parameter]:
+    """rclpy Parameters for a validated section (tuples as lists; empty arrays left out)."""
+    out = []
+    for key, value in section.items():
+        if isinstance(value, tuple):
+            if not value:
+                continue           # the schema default (an empty array) applies
+            value = list(value)
+        out.append(Parameter(key, value=value))
+    return out
+
+
+def _ensure_localhost_discovery(env=os.environ) -> None:
+    # Localhost-only discovery unless the user chose otherwise (ros2_toolchain.md: the
+    # default multicasts discovery out of the network card; ROS_LOCALHOST_ONLY is ignored).
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
+                    stall_timeout: float = 30.0, record: bool = True,
+                    executor_kind: str = 'events') -> Dict:
+    """Run the graph in this process; return the fatigue stage's summary (dict).
+
+    Parameters
+    ----------
+    params : suspension_fatigue.config.PipelineParams
+    out_dir : Path or None
+        The bag is written to ``out_dir`` (a rosbag2 directory) when ``record``.
+    progress : callable(t_s) or None
+        Called with the simulated time acknowledged so far.
+    stall_timeout : float
+        Wall seconds without progress after which the run is declared stalled.
+    executor_kind : {'events', 'single'}
+        ``rclpy.experimental.EventsExecutor`` (faster) or ``SingleThreadedExecutor``.
+    """
+    from fatigue_node.nodes.fatigue import FatigueNode
+    from suspension_sim.nodes.mount_force import MountForceNode
+    from suspension_sim.nodes.road_profile import RoadProfileNode
+    from suspension_sim.nodes.vehicle_sim import VehicleSimNode
+
+    _ensure_localhost_discovery()
+    road_params = dict(params['road_profile'])
+    consumers = ['fatigue'] + (['recorder'] if record else [])
+    road_params['flow_consumers'] = tuple(consumers)
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    nodes = []
+    try:
+        if record:
+            from msg_tools.nodes.recorder import Recorder
+            rec_params = dict(params['recorder'])
+            rec_params['output_dir'] = str(out_dir)
+            nodes.append(Recorder(context=ctx,
+                                      parameter_overrides=parameter_overrides(rec_params)))
+        fatigue = FatigueNode(context=ctx,
+                              parameter_overrides=parameter_overrides(params['fatigue']),
+                              mount_params=params['mount_force'])
+        nodes.append(fatigue)
+        nodes.append(MountForceNode(context=ctx, parameter_overrides=parameter_overrides(
+            params['mount_force'])))
+        nodes.append(VehicleSimNode(context=ctx, parameter_overrides=parameter_overrides(
+            params['vehicle_sim'])))
+        road = RoadProfileNode(context=ctx,
+                               parameter_overrides=parameter_overrides(road_params))
+        nodes.append(road)
+        executor = _make_executor(executor_kind, ctx)
+        for n in nodes:
+            executor.add_node(n)
+        last_progress_wall = time.monotonic()
+        last_acked = None
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            acked = road.flow.acked_t
+            if acked != last_acked:
+                last_acked = acked
+                last_progress_wall = time.monotonic()
+                if progress is not None and acked is not None:
+                    progress(acked)
+            if road.finished and road.flow.all_acked():
+                break
+            if time.monotonic() - last_progress_wall > stall_timeout:
+                raise GraphError(f'the graph made no progress for {stall_timeout:g} s '
+                                 f'(source at t={road.sim_time} s, acknowledged t={acked} s)')
+        summary = fatigue.finish_and_summarize()
+        summary.setdefault('stream', {})
+        summary['stream'].update({'blocks_published': road.blocks_published,
+                                  'samples_published': road.samples_published})
+        return summary
+    finally:
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _make_executor(kind: str, ctx):
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=ctx)
+        except ImportError:      # pragma: no cover - older rclpy
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=ctx)
+
+
+NODE_EXECUTABLES = ('recorder', 'fatigue', 'mount_force', 'vehicle_sim', 'road_profile')
+
+
+def _node_command(exe: str) -> List[str]:
+    """The console script of a node in this environment (``<venv>/bin/<exe>``)."""
+    candidate = Path(sys.executable).parent / exe
+    if candidate.exists():
+        return [str(candidate)]
+    raise GraphError(f'node executable {exe!r} not found next to {sys.executable}')
+
+
+def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
+                      record: bool = True, discovery_timeout: float = 30.0,
+                      stall_timeout: float = 60.0, env: Optional[Dict] = None,
+                      log_dir: Optional[Path] = None) -> Dict:
+    """Run every node as its own process (console scripts); return the final damage values.
+
+    Returns a dict with ``final_damage`` ({channel: value} of the last ``fatigue/damage``
+    block), ``t_last`` and ``blocks`` (damage blocks received).
+    """
+    from diagnostic_msgs.msg import KeyValue  # noqa: F401 (type import check)
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from msg_tools.blocks import from_block
+
+    env = dict(os.environ if env is None else env)
+    _ensure_localhost_discovery(env)
+    tmp = Path(tempfile.mkdtemp(prefix='sf_graph_'))
+    params_file = tmp / 'params.yaml'
+    tree = params.as_tree()
+    tree['road_profile']['autostart'] = False
+    tree['road_profile']['flow_consumers'] = ['fatigue'] + (['recorder'] if record else [])
+    tree['road_profile']['min_subscribers'] = 2 if record else 1
+    if record:
+        tree['recorder']['output_dir'] = str(out_dir)
+    import yaml
+    params_file.write_text(yaml.safe_dump(
+        {n: {'ros__parameters': {k: v for k, v in s.items() if v != []}}
+         for n, s in tree.items()}, sort_keys=False))
+    exes = [e for e in NODE_EXECUTABLES if record or e != 'recorder']
+    procs: Dict[str, subprocess.Popen] = {}
+    logs = {}
+    log_dir = Path(log_dir) if log_dir else tmp
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    node = None
+    try:
+        for exe in exes:
+            logs[exe] = open(log_dir / f'{exe}.log', 'w')
+            procs[exe] = subprocess.Popen(
+                _node_command(exe) + ['--ros-args', '--params-file', str(params_file)],
+                env=env, stdout=logs[exe], stderr=subprocess.STDOUT)
+        node = Node('graph_monitor', context=ctx)
+        damage: List = []
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(Float64MultiArray, '/fatigue/damage',
+                                 lambda m: damage.append(from_block(m)), qos)
+        start = node.create_client(Trigger, '/road_profile/start')
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + discovery_timeout
+        expected = dict(PIPELINE_TOPICS)
+        if not record:
+            expected = {t: (p, tuple(s for s in subs if s != 'recorder'))
+                        for t, (p, subs) in expected.items() if t != '/fatigue/damage'}
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            _check_alive(procs, log_dir)
+            if _graph_matched(node, expected) and start.service_is_ready():
+                break
+            if time.monotonic() > deadline:
+                raise GraphError(f'the node graph did not match within {discovery_timeout:g} s')
+        future = start.call_async(Trigger.Request())
+        while not future.done():
+            executor.spin_once(timeout_sec=0.05)
+            _check_alive(procs, log_dir)
+        duration = params['road_profile']['duration']
+        dt = params.dt
+        t_end = round(duration / dt) * dt - dt if duration > 0 else None
+        last_wall = time.monotonic()
+        last_n = 0
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            if len(damage) != last_n:
+                last_n = len(damage)
+                last_wall = time.monotonic()
+                if progress is not None:
+                    progress(float(damage[-1].t[-1]))
+            if t_end is not None and damage and damage[-1].t[-1] >= t_end - 0.5 * dt:
+                break
+            _check_alive(procs, log_dir)
+            if time.monotonic() - last_wall > stall_timeout:
+                raise GraphError(f'no damage block for {stall_timeout:g} s')
+        last = damage[-1]
+        return {'final_damage': dict(zip(last.channels, last.samples[-1].tolist())),
+                't_last': float(last.t[-1]), 'blocks': len(damage)}
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        for exe, p in procs.items():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for exe, p in procs.items():
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for f in logs.values():
+            f.close()
+
+
+def _check_alive(procs, log_dir) -> None:
+    for exe, p in procs.items():
+        if p.poll() is not None:
+            tail = ''
+            try:
+                tail = (Path(log_dir) / f'{exe}.log').read_text()[-2000:]
+            except OSError:
+                pass
+            raise GraphError(f'node {exe} exited with code {p.returncode}:\n{tail}')
+
+
+def _graph_matched(node, expected) -> bool:
+    """Every pipeline topic has its publisher and subscribers in the graph (as seen here)."""
+    for topic, (pub, subs) in expected.items():
+        if pub is not None:
+            pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+            if pub not in pubs:
+                return False
+        seen = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
+        if not set(subs) <= seen:
+            return False
+    return True

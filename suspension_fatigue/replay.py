@@ -1,0 +1,50 @@
+"""Offline replay: re-run the downstream part of the pipeline from a recorded stream (pure).
+
+No DDS: the blocks are read from the bag's MCAP (decoded by :mod:`msg_tools.cdr`), fed to the
+same stages the nodes run (:class:`suspension_fatigue.pipeline.OfflinePipeline`), in the same
+blocks as they were published — so, with unchanged parameters, the damage equals the live
+run's exactly. With other parameters (another mounting location, other mounts) it re-analyses
+the recorded body motion: the key use case.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator, Optional, Sequence
+
+from msg_tools.blocks import Block, from_block
+from msg_tools.cdr import decode_float64_multi_array
+from msg_tools.errors import InputFileError
+
+from .pipeline import TOPIC_OF, OfflinePipeline, PipelineResult
+
+__all__ = ['recorded_params', 'bag_blocks', 'replay_bag']
+
+
+def recorded_params(bag, overrides: Sequence[str] = (), params_path: Optional[str] = None):
+    """The parameters a bag was recorded with (``BAG/params.yaml``), or ``params_path``."""
+    from .config import load_pipeline_params
+    bag = Path(bag)
+    if params_path is None:
+        candidate = bag / 'params.yaml' if bag.is_dir() else bag.parent / 'params.yaml'
+        if not candidate.exists():
+            raise InputFileError(bag, 'no params.yaml beside the bag; pass --params')
+        params_path = str(candidate)
+    return load_pipeline_params(params_path, overrides)
+
+
+def bag_blocks(bag, topic: str, expected_channels=None) -> Iterator[Block]:
+    """The blocks recorded on ``topic`` in recorded order."""
+    from msg_tools.bag import read_bag
+    found = False
+    for msg in read_bag(bag, topics=[topic]):
+        found = True
+        yield from_block(decode_float64_multi_array(msg.data), expected_channels)
+    if not found:
+        raise InputFileError(bag, f'no messages on {topic}')
+
+
+def replay_bag(bag, params, start: str = 'body_motion', keep=(), progress=None,
+               stress_model=None) -> PipelineResult:
+    """Replay ``bag`` from ``start`` through the downstream stages with ``params``."""
+    pipeline = OfflinePipeline(params, start=start, keep=keep, stress_model=stress_model)
+    return pipeline.run(bag_blocks(bag, TOPIC_OF[start]), progress=progress)
