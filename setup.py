@@ -32,7 +32,7 @@ setup(
     description='Fatigue life of vehicle-mounted components from road to rainflow, on ROS 2.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    package_data={'suspension_fatigue': ['data/*']},
+    package_data={'suspension_fatigue': ['data/*'], 'fatigue_node': ['data/*']},
     entry_points={
         'console_scripts': [
             'suspension-fatigue = suspension_fatigue.cli:main',

@@ -783,7 +783,7 @@ def plate_stress_model(footprint=(0.4, 0.3), thickness: float = 0.003, mount_pos
                                      f'mount {name} at least {PROBE_RADIUS:g} m (probe radius) '
                                      'from the footprint edges', (float(x), float(y)))
     for name, v, lo, hi in (('fatigue.plate_youngs_modulus', youngs_modulus, 0, np.inf),
-                            ('fatigue.plate_density', density, 0, np.inf)):
+                            ('mount_force.component_density', density, 0, np.inf)):
         if not (np.isfinite(v) and lo < v < hi):
             raise ParameterError(name, 'a positive number', v)
     if not (0 <= poisson < 0.5):

@@ -57,11 +57,13 @@ def empty_cycles() -> np.ndarray:
     return np.zeros((0, 5))
 
 
-def _stack_push(pi: List[int], pv: List[float], ks, vs, out: list) -> None:
+def _stack_push(pi: List[int], pv: List[float], ks, vs, out: list,
+                head: Optional[list] = None) -> None:
     """Push reversal points ``(ks[j], vs[j])`` through the ASTM three-point stack.
 
     ``pi``/``pv`` are the residue's indices/values (modified in place); cycles are appended to
-    ``out`` as ``(range, mean, count, i_start, i_end)`` tuples. Kept in plain Python lists:
+    ``out`` as ``(range, mean, count, i_start, i_end)`` tuples; starting points dropped by the
+    half-cycle rule are appended to ``head`` as ``(index, value)``. Kept in plain Python lists:
     the stack is short and each point costs a few list operations.
     """
     append = out.append
@@ -84,6 +86,8 @@ def _stack_push(pi: List[int], pv: List[float], ks, vs, out: list) -> None:
             if n == 3:
                 # Y contains the starting point: half cycle, drop the starting point.
                 append((Y, 0.5 * (x1 + x2), 0.5, pi[0], pi[1]))
+                if head is not None:
+                    head.append((pi[0], pv[0]))
                 del pi[0]
                 del pv[0]
                 n = 2
@@ -94,7 +98,8 @@ def _stack_push(pi: List[int], pv: List[float], ks, vs, out: list) -> None:
                 n -= 2
 
 
-def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0.02):
+def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0.1,
+                         min_points: int = 256):
     """Vectorised pre-pass: emit the full cycles the stack would close "locally".
 
     In a reversal sequence processed from scratch by the three-point stack (the residue plus
@@ -104,8 +109,9 @@ def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0
     ``r[j+2]`` is at least as extreme as ``r[j]`` (exact comparison) is always closed as a full
     cycle when ``r[j+2]`` arrives, and the stack then behaves as if the pair had never been
     there. Such pairs never overlap, so one pass removes all of them at once; passes repeat while
-    they remove at least ``min_fraction`` of the points. The cycle multiset and the final
-    residue are unchanged; only the emission order differs.
+    they remove at least ``min_fraction`` of the points and at least ``min_points`` remain
+    (below that the plain stack is faster). The cycle multiset and the final residue are
+    unchanged; only the emission order differs.
 
     Returns
     -------
@@ -114,7 +120,7 @@ def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0
     cycles : ndarray, shape (c, 5) or None
     """
     found = []
-    while sv.size >= 4:
+    while sv.size >= max(4, min_points):
         R = np.abs(np.diff(sv))
         Z, Y, X = R[:-2], R[1:-1], R[2:]
         a, b, c = sv[1:-2], sv[2:-1], sv[3:]
@@ -162,6 +168,7 @@ class StreamingRainflow:
         self._d_last = 0.0              # slope before the pending point
         self._pi: List[int] = []        # residue: sample indices of confirmed reversals
         self._pv: List[float] = []      # residue: values
+        self._head: list = []           # starting points dropped by the half-cycle rule
         self.finished = False
 
     # -- streaming --------------------------------------------------------------------------
@@ -225,7 +232,8 @@ class StreamingRainflow:
                 seq_v = np.concatenate((np.asarray(self._pv, dtype=float), cv[rev]))
                 seq_i, seq_v, local = _remove_local_cycles(seq_i, seq_v)
                 self._pi, self._pv = [], []
-                _stack_push(self._pi, self._pv, seq_i.tolist(), seq_v.tolist(), out)
+                _stack_push(self._pi, self._pv, seq_i.tolist(), seq_v.tolist(), out,
+                            self._head)
             self._x = float(cv[-1])
             self._d_last = float(d[-1])
             if rev.size and local is not None:
@@ -242,10 +250,12 @@ class StreamingRainflow:
         """Residue points after the reference's end-of-stream step, and the cycles it closes."""
         pi, pv = list(self._pi), list(self._pv)
         out: list = []
+        head = list(self._head)
         if self.n >= 3:
             # The reference appends the last sample (index n-1; its value is the pending x).
-            _stack_push(pi, pv, [self.n - 1], [self._x], out)
+            _stack_push(pi, pv, [self.n - 1], [self._x], out, head)
         self._last_closing = out
+        self._last_head = head
         return pi, pv
 
     def provisional(self, residue: str = 'half') -> np.ndarray:
@@ -255,7 +265,9 @@ class StreamingRainflow:
         ----------
         residue : {'half', 'repeat'}
             ``'half'``: ASTM half cycles for the residue; ``'repeat'``: cycles closed by
-            repeating the history (see :func:`repeat_cycles`).
+            repeating the history (see :func:`repeat_cycles`). With ``'repeat'`` the half
+            cycles that :meth:`process` emitted (ASTM start rule) are superseded: one
+            repetition is the *full* cycles of :meth:`process` plus these.
         """
         if residue not in RESIDUE_RULES:
             raise ParameterError('residue', 'one of ' + ', '.join(RESIDUE_RULES), residue)
@@ -266,8 +278,12 @@ class StreamingRainflow:
                 a, b = pv[j], pv[j + 1]
                 out.append((abs(a - b), 0.5 * (a + b), 0.5, pi[j], pi[j + 1]))
             return _as_cycles(out)
-        closing = _as_cycles(out)
-        return np.vstack([closing, repeat_cycles(pv, pi)])
+        # Repeated history: the loop is the whole four-point residue (starting points dropped
+        # by the half-cycle rule, then the stack); half cycles are superseded by full ones.
+        closing = _as_cycles([c for c in out if c[2] == 1.0])
+        loop_i = [h[0] for h in self._last_head] + pi
+        loop_v = [h[1] for h in self._last_head] + pv
+        return np.vstack([closing, repeat_cycles(loop_v, loop_i)])
 
     def finish(self, residue: str = 'half') -> np.ndarray:
         """End the stream: the cycles the end-of-stream step and the residue rule add."""
@@ -279,7 +295,8 @@ class StreamingRainflow:
     def get_state(self) -> dict:
         return {'kind': _STATE_KIND, 'version': _STATE_VERSION, 'n': self.n, 'x': self._x,
                 'd_last': self._d_last, 'residue_index': list(self._pi),
-                'residue_value': list(self._pv), 'finished': self.finished}
+                'residue_value': list(self._pv),
+                'head': [[int(k), float(v)] for k, v in self._head], 'finished': self.finished}
 
     def set_state(self, state: dict) -> None:
         if not isinstance(state, dict) or state.get('kind') != _STATE_KIND:
@@ -295,6 +312,7 @@ class StreamingRainflow:
         self._d_last = float(state['d_last'])
         self._pi = [int(k) for k in pi]
         self._pv = [float(v) for v in pv]
+        self._head = [(int(k), float(v)) for k, v in state['head']]
         self.finished = bool(state['finished'])
 
 
@@ -302,9 +320,9 @@ def repeat_cycles(values: Sequence[float], indices: Optional[Sequence[int]] = No
     """Full cycles closed by a residue when the loading history repeats.
 
     For a history repeated ``B`` times, every repetition adds the closed cycles of one pass plus
-    the cycles that the residue closes with the next pass. Those are the full cycles of the
-    residue followed by itself, ``residue + residue`` (Downing & Socie 1982; equivalent to
-    counting the history rearranged to start at its absolute extreme). Used for the life in
+    the cycles that the residue closes with the next pass. Those are the cycles of the residue
+    taken as a closed loop: rotated to start and end at its absolute extreme, it closes into
+    full cycles only (Downing & Socie 1982, the start-at-the-maximum rearrangement). Used for the life in
     repetitions ``B_f`` of thesis eq. 5.3, ``B_f * sum(n_i / N_i) = 1``.
 
     Parameters
@@ -323,15 +341,19 @@ def repeat_cycles(values: Sequence[float], indices: Optional[Sequence[int]] = No
     if len(pv) < 2:
         return empty_cycles()
     pi = list(range(len(pv))) if indices is None else [int(k) for k in indices]
-    seq_v = pv + pv
-    seq_i = pi + pi
-    # Reversals of the doubled sequence: drop repeated values and points that are not turning
-    # points (the junction between the two copies, the two ends stay as starting/end points).
+    # Start (and end) at the absolute extreme: a history repeated forever only has full
+    # cycles, and counted from its largest peak or valley it closes them all in one pass.
+    dev = np.abs(np.asarray(pv) - 0.5 * (max(pv) + min(pv)))
+    m = int(np.argmax(dev))
+    seq_v = pv[m:] + pv[:m] + [pv[m]]
+    seq_i = pi[m:] + pi[:m] + [pi[m]]
+    # Reversals only: drop repeated values and points that stopped being turning points at
+    # the junction of the rotation.
     v = np.asarray(seq_v)
+    ii = np.asarray(seq_i)
     keep = np.ones(v.size, dtype=bool)
     keep[1:] = v[1:] != v[:-1]
-    v = v[keep]
-    ii = np.asarray(seq_i)[keep]
+    v, ii = v[keep], ii[keep]
     if v.size >= 3:
         d = np.diff(v)
         turn = np.ones(v.size, dtype=bool)
@@ -341,7 +363,21 @@ def repeat_cycles(values: Sequence[float], indices: Optional[Sequence[int]] = No
     st_i: List[int] = []
     st_v: List[float] = []
     _stack_push(st_i, st_v, ii.tolist(), v.tolist(), out)
+    # What is left is extreme -> opposite extreme -> extreme: one full cycle of the largest
+    # range (the half cycles the ASTM start rule produced are paired into full cycles).
     full = [c for c in out if c[2] == 1.0]
+    halves = [c for c in out if c[2] == 0.5]
+    for j in range(len(st_v) - 1):
+        a, b = st_v[j], st_v[j + 1]
+        halves.append((abs(a - b), 0.5 * (a + b), 0.5, st_i[j], st_i[j + 1]))
+    halves.sort(key=lambda c: (c[0], c[1]))
+    for j in range(0, len(halves) - 1, 2):
+        h0, h1 = halves[j], halves[j + 1]
+        if h0[0] != h1[0] or h0[1] != h1[1]:
+            raise StateError('repeat_cycles: unpaired half cycles (internal error)')
+        full.append((h0[0], h0[1], 1.0, min(h0[3], h0[4]), max(h0[3], h0[4])))
+    if len(halves) % 2:
+        raise StateError('repeat_cycles: odd number of half cycles (internal error)')
     return _as_cycles(full)
 
 

@@ -56,7 +56,6 @@ FATIGUE_STRESS_DEFAULTS = {
     'extra_probes': (),
     'plate_youngs_modulus': 200e9,
     'plate_poisson': 0.3,
-    'plate_density': 7850.0,
     'plate_mesh_size': 0.01,
 }
 
@@ -69,6 +68,7 @@ MOUNT_DEFAULTS = {
     'mount_inset': 0.025,
     'bolt_diameter': 0.010,
     'bolt_head_diameter': 0.015,
+    'component_density': 7850.0,
 }
 
 
@@ -305,7 +305,7 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
         Validated ``fatigue`` section; keys used: ``stress_source`` (``plate_fe`` |
         ``influence_file``), ``influence_file``, ``surfaces`` (``both`` | ``top`` |
         ``bottom``), ``stress_concentration`` (Kt >= 1), ``extra_probes`` (flattened x, y in m),
-        ``plate_youngs_modulus`` (Pa), ``plate_poisson``, ``plate_density`` (kg/m^3),
+        ``plate_youngs_modulus`` (Pa), ``plate_poisson``, (density: ``mount_params['component_density']``, kg/m^3),
         ``plate_mesh_size`` (m). Missing keys take :data:`FATIGUE_STRESS_DEFAULTS`.
     mount_params : mapping
         Validated ``mount_force`` section; keys used: ``component_footprint`` ([length_x,
@@ -338,7 +338,7 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
             mount_names=mount_names,
             youngs_modulus=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_youngs_modulus')),
             poisson=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_poisson')),
-            density=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_density')),
+            density=float(_param(mount_params, MOUNT_DEFAULTS, 'component_density')),
             mesh_size=float(_param(fp, FATIGUE_STRESS_DEFAULTS, 'plate_mesh_size')),
             extra_probes=tuple(_param(fp, FATIGUE_STRESS_DEFAULTS, 'extra_probes')),
             kt=kt,

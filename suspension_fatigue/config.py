@@ -22,7 +22,7 @@ from msg_tools.errors import ParameterError
 from msg_tools.params import apply_overrides, load_params_file
 
 __all__ = ['NODE_SCHEMAS', 'PipelineParams', 'default_params_path', 'load_pipeline_params',
-           'schema_for']
+           'params_from_tree', 'schema_for']
 
 #: node name -> (module, attribute) of its ParamSchema (imported lazily).
 NODE_SCHEMAS = {
@@ -98,6 +98,14 @@ def load_pipeline_params(params_path: Optional[str] = None, overrides: Sequence[
     """
     path = Path(params_path) if params_path else default_params_path()
     tree = load_params_file(path)
+    return params_from_tree(tree, str(path), overrides, duration, location, nodes)
+
+
+def params_from_tree(tree: Mapping[str, Mapping[str, Any]], source: str = '<tree>',
+                     overrides: Sequence[str] = (), duration: Optional[float] = None,
+                     location: Optional[str] = None,
+                     nodes: Sequence[str] = tuple(NODE_SCHEMAS)) -> PipelineParams:
+    """Like :func:`load_pipeline_params` from an already loaded ``{node: {key: value}}``."""
     tree = apply_overrides(tree, overrides)
     if duration is not None:
         if not duration > 0:
@@ -117,7 +125,7 @@ def load_pipeline_params(params_path: Optional[str] = None, overrides: Sequence[
     # Re-validate after reconciliation (derived values must satisfy the schemas too).
     for name in nodes:
         sections[name] = schema_for(name).validate(sections[name])
-    return PipelineParams(sections, str(path), tree)
+    return PipelineParams(sections, source, {k: dict(v) for k, v in tree.items()})
 
 
 def _reconcile(sections: Dict[str, Dict[str, Any]], tree: Mapping[str, Mapping[str, Any]]):

@@ -1,0 +1,282 @@
+"""Streaming Palmgren-Miner damage per probe, life, and rainflow matrices (pure numpy).
+
+For each probe ``p`` a :class:`~fatigue_node.rainflow.StreamingRainflow` counts the cycles of
+the equivalent stress and the :class:`~fatigue_node.sn.SNCurve` turns each into damage
+``n_i / N_i`` (thesis eq. 5.2). At any moment two damages are reported:
+
+* closed: the cycles closed so far (never decreases, final once the stream ends);
+* provisional: closed plus the open residue counted as ASTM half cycles, i.e. the damage if
+  the stream ended now (for short records the residue can hold most of the damage).
+
+At the end of the stream the residue is closed either as ASTM half cycles (``'half'``) or by
+the repeated-history rule (``'repeat'``): the loading block is repeated ``B_f`` times until
+``B_f * sum(n_i / N_i) = 1`` (thesis eq. 5.3), so each repetition adds the cycles the residue
+closes with the next repetition (:func:`fatigue_node.rainflow.repeat_cycles`).
+
+Life from a damage ``D`` of a record lasting ``T`` seconds at ``v`` km/h:
+``B_f = 1 / D`` repetitions, ``L_h = B_f T / 3600`` hours, ``L_km = L_h v`` km. The component's
+life is the minimum over its probes (thesis section 5.3.9).
+
+The rainflow matrix (range x mean) is a sparse histogram with fixed bin widths, so it is the
+same for any block split and stays small in a checkpoint.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from msg_tools.errors import BlockError, ParameterError, StateError
+
+from .rainflow import RESIDUE_RULES, StreamingRainflow, empty_cycles
+from .sn import SNCurve
+
+__all__ = ['MinerDamage', 'RainflowMatrix', 'life_from_damage']
+
+_STATE_KIND = 'fatigue_node.miner.MinerDamage'
+_STATE_VERSION = 1
+
+
+def life_from_damage(damage: float, duration_s: float, speed_kmh: float = 0.0) -> dict:
+    """Life of a record of ``duration_s`` [s] that does Miner damage ``damage`` [-].
+
+    Returns
+    -------
+    dict
+        ``life_repetitions`` (B_f = 1/D), ``life_hours`` (B_f T / 3600), ``life_km``
+        (hours x ``speed_kmh``; None when the speed is 0). ``inf`` for zero damage, 0 for
+        infinite damage.
+    """
+    D = float(damage)
+    if D <= 0.0:
+        reps = math.inf
+    elif math.isinf(D):
+        reps = 0.0
+    else:
+        reps = 1.0 / D
+    hours = reps * duration_s / 3600.0 if duration_s > 0 else (math.inf if reps else 0.0)
+    km = hours * speed_kmh if speed_kmh > 0 else None
+    return {'life_repetitions': reps, 'life_hours': hours, 'life_km': km}
+
+
+class RainflowMatrix:
+    """Sparse rainflow matrix: cycle counts in ``(range, mean)`` bins of fixed widths.
+
+    Bin ``(i, j)`` holds ranges in ``[i w_r, (i+1) w_r)`` and means in ``[j w_m, (j+1) w_m)``
+    [Pa]; half cycles count 0.5.
+    """
+
+    def __init__(self, range_bin_width: float, mean_bin_width: float):
+        if not (range_bin_width > 0 and mean_bin_width > 0):
+            raise ParameterError('matrix_bin_width', 'a positive bin width in Pa',
+                                 (range_bin_width, mean_bin_width))
+        self.range_bin_width = float(range_bin_width)
+        self.mean_bin_width = float(mean_bin_width)
+        self.counts: Dict[tuple, float] = {}
+
+    def add(self, cycles: np.ndarray) -> None:
+        if cycles.shape[0] == 0:
+            return
+        i = np.floor(cycles[:, 0] / self.range_bin_width).astype(np.int64)
+        j = np.floor(cycles[:, 1] / self.mean_bin_width).astype(np.int64)
+        keys, inv = np.unique(np.column_stack([i, j]), axis=0, return_inverse=True)
+        sums = np.bincount(inv.reshape(-1), weights=cycles[:, 2], minlength=len(keys))
+        for (a, b), s in zip(keys.tolist(), sums.tolist()):
+            self.counts[(a, b)] = self.counts.get((a, b), 0.0) + s
+
+    def copy(self) -> 'RainflowMatrix':
+        m = RainflowMatrix(self.range_bin_width, self.mean_bin_width)
+        m.counts = dict(self.counts)
+        return m
+
+    def cells(self) -> List[list]:
+        """Non-empty cells ``[range_low, mean_low, count]`` [Pa, Pa, cycles], sorted."""
+        return [[a * self.range_bin_width, b * self.mean_bin_width, c]
+                for (a, b), c in sorted(self.counts.items())]
+
+    def dense(self):
+        """``(range_edges (R+1,), mean_edges (M+1,), counts (R, M))`` covering every cell."""
+        if not self.counts:
+            return np.zeros(1), np.zeros(1), np.zeros((0, 0))
+        keys = np.array(list(self.counts))
+        i0, j0 = keys.min(axis=0)
+        i1, j1 = keys.max(axis=0)
+        counts = np.zeros((i1 - i0 + 1, j1 - j0 + 1))
+        for (a, b), c in self.counts.items():
+            counts[a - i0, b - j0] = c
+        re = np.arange(i0, i1 + 2) * self.range_bin_width
+        me = np.arange(j0, j1 + 2) * self.mean_bin_width
+        return re, me, counts
+
+    def to_dict(self) -> dict:
+        return {'range_bin_width_pa': self.range_bin_width,
+                'mean_bin_width_pa': self.mean_bin_width, 'cells': self.cells()}
+
+    def get_state(self) -> dict:
+        return {'w': [self.range_bin_width, self.mean_bin_width],
+                'cells': [[a, b, c] for (a, b), c in sorted(self.counts.items())]}
+
+    def set_state(self, state: dict) -> None:
+        self.range_bin_width, self.mean_bin_width = (float(v) for v in state['w'])
+        self.counts = {(int(a), int(b)): float(c) for a, b, c in state['cells']}
+
+
+class MinerDamage:
+    """Streaming rainflow + Miner damage for ``P`` probes.
+
+    Parameters
+    ----------
+    probe_names : sequence of str, length P
+    sn : SNCurve
+    matrix_bin_width : float
+        Range and mean bin width of the rainflow matrices [Pa].
+    """
+
+    def __init__(self, probe_names: Sequence[str], sn: SNCurve, matrix_bin_width: float = 1e6):
+        self.probe_names = tuple(probe_names)
+        if not self.probe_names:
+            raise ParameterError('probe_names', 'at least one probe', self.probe_names)
+        self.sn = sn
+        P = len(self.probe_names)
+        self.counters = [StreamingRainflow() for _ in range(P)]
+        # Closed cycles are kept as full and half (ASTM start rule) parts: the repeated-history
+        # rule supersedes the half cycles.
+        self.closed_full = np.zeros(P)              # damage of closed full cycles [-]
+        self.closed_half = np.zeros(P)              # damage of closed half cycles [-]
+        self.full_cycles = np.zeros(P)
+        self.half_cycles = np.zeros(P)
+        self.matrices_full = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
+                              for _ in range(P)]
+        self.matrices_half = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
+                              for _ in range(P)]
+        self.final: Optional[np.ndarray] = None     # damage after finish()
+        self.residue_rule: Optional[str] = None
+
+    @property
+    def n_probes(self) -> int:
+        return len(self.probe_names)
+
+    @property
+    def samples(self) -> int:
+        return self.counters[0].n
+
+    @property
+    def closed(self) -> np.ndarray:
+        """Damage of the cycles closed so far (full and ASTM half cycles) [-]."""
+        return self.closed_full + self.closed_half
+
+    def _account(self, p: int, cycles: np.ndarray) -> None:
+        if cycles.shape[0] == 0:
+            return
+        full = cycles[:, 2] == 1.0
+        d = self.sn.cycle_damage(cycles)
+        nf = int(np.count_nonzero(full))
+        if nf:
+            self.closed_full[p] += float(np.sum(d[full]))
+            self.matrices_full[p].add(cycles[full])
+            self.full_cycles[p] += nf
+        if nf < cycles.shape[0]:
+            self.closed_half[p] += float(np.sum(d[~full]))
+            self.matrices_half[p].add(cycles[~full])
+            self.half_cycles[p] += cycles.shape[0] - nf
+
+    def process(self, stress) -> np.ndarray:
+        """Count the cycles of the next samples; return the closed damage per probe.
+
+        Parameters
+        ----------
+        stress : array_like, shape (n, P)
+            Equivalent stress [Pa].
+        """
+        if self.final is not None:
+            raise StateError('MinerDamage.process: the stream has been finished')
+        s = np.asarray(stress, dtype=float)
+        if s.ndim != 2 or s.shape[1] != self.n_probes:
+            raise BlockError('stress', f'an (n, {self.n_probes}) array (one column per probe)',
+                             f'shape {s.shape}')
+        if not np.isfinite(s).all():
+            row, col = np.argwhere(~np.isfinite(s))[0]
+            raise BlockError('stress', 'finite values',
+                             f'{s[row, col]} at probe {self.probe_names[col]!r}, sample {row}')
+        for p, rf in enumerate(self.counters):
+            self._account(p, rf.process(s[:, p]))
+        return self.closed
+
+    def residue_cycles(self, p: int, residue: str = 'half') -> np.ndarray:
+        """Cycles ending the stream now would add for probe ``p``."""
+        if self.final is not None:
+            return empty_cycles()
+        return self.counters[p].provisional(residue)
+
+    def provisional(self, residue: str = 'half') -> np.ndarray:
+        """Damage if the stream ended now, per probe [-]: closed cycles plus the residue as
+        half cycles (``'half'``), or one repetition of the history (``'repeat'``)."""
+        if self.final is not None:
+            return self.final.copy()
+        out = self.closed_full.copy() if residue == 'repeat' else self.closed
+        for p in range(self.n_probes):
+            out[p] += self.sn.damage(self.residue_cycles(p, residue))
+        return out
+
+    def matrix(self, p: int, residue: Optional[str] = 'half') -> RainflowMatrix:
+        """Rainflow matrix of probe ``p``: closed cycles, plus the residue closed by the rule
+        ``residue`` unless None (after :meth:`finish`: the final cycles)."""
+        rule = self.residue_rule if self.final is not None else residue
+        m = self.matrices_full[p].copy()
+        if rule != 'repeat':
+            for key, c in self.matrices_half[p].counts.items():
+                m.counts[key] = m.counts.get(key, 0.0) + c
+        if self.final is None and residue is not None:
+            m.add(self.residue_cycles(p, residue))
+        return m
+
+    def finish(self, residue: str = 'half') -> np.ndarray:
+        """Close the residues (``'half'`` or ``'repeat'``); return the final damage per probe."""
+        if residue not in RESIDUE_RULES:
+            raise ParameterError('residue', 'one of ' + ', '.join(RESIDUE_RULES), residue)
+        if self.final is not None:
+            raise StateError('MinerDamage.finish: already finished')
+        for p, rf in enumerate(self.counters):
+            self._account(p, rf.finish(residue))
+        if residue == 'repeat':
+            self.half_cycles[:] = 0.0       # superseded by the closed loop's full cycles
+            final = self.closed_full.copy()
+        else:
+            final = self.closed
+        self.final = final
+        self.residue_rule = residue
+        return final.copy()
+
+    def get_state(self) -> dict:
+        return {'kind': _STATE_KIND, 'version': _STATE_VERSION,
+                'probe_names': list(self.probe_names),
+                'counters': [rf.get_state() for rf in self.counters],
+                'closed_full': self.closed_full.tolist(),
+                'closed_half': self.closed_half.tolist(),
+                'full_cycles': self.full_cycles.tolist(),
+                'half_cycles': self.half_cycles.tolist(),
+                'matrices_full': [m.get_state() for m in self.matrices_full],
+                'matrices_half': [m.get_state() for m in self.matrices_half],
+                'final': None if self.final is None else self.final.tolist(),
+                'residue_rule': self.residue_rule}
+
+    def set_state(self, state: dict) -> None:
+        if not isinstance(state, dict) or state.get('kind') != _STATE_KIND or \
+                state.get('version') != _STATE_VERSION:
+            raise StateError('MinerDamage.set_state: not a version-1 Miner damage state')
+        if tuple(state['probe_names']) != self.probe_names:
+            raise StateError('MinerDamage.set_state: probes ' + ','.join(state['probe_names'])
+                             + ' differ from ' + ','.join(self.probe_names))
+        for rf, s in zip(self.counters, state['counters']):
+            rf.set_state(s)
+        self.closed_full = np.asarray(state['closed_full'], dtype=float)
+        self.closed_half = np.asarray(state['closed_half'], dtype=float)
+        self.full_cycles = np.asarray(state['full_cycles'], dtype=float)
+        self.half_cycles = np.asarray(state['half_cycles'], dtype=float)
+        for m, s in zip(self.matrices_full, state['matrices_full']):
+            m.set_state(s)
+        for m, s in zip(self.matrices_half, state['matrices_half']):
+            m.set_state(s)
+        self.final = None if state['final'] is None else np.asarray(state['final'], float)
+        self.residue_rule = state['residue_rule']

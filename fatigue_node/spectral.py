@@ -1,0 +1,215 @@
+"""Spectral fatigue cross-check: Dirlik and narrow-band damage from a Welch stress PSD.
+
+The stress of each probe is treated as a stationary Gaussian process around its static mean.
+Its one-sided PSD ``G(f)`` [Pa^2/Hz] is estimated by Welch's method (Hann window, 50 %
+overlap, constant detrend, density scaling: the defaults of ``scipy.signal.welch``), here in
+streaming form (:class:`StreamingWelch`, equal to ``scipy.signal.welch`` on the whole record for
+any block split). Spectral moments ``m_j = int f^j G(f) df``.
+
+Damage over ``T`` seconds with Basquin ``1/N = 2 (sigma_ar / sigma'_f)^k`` (``k = -1/b``, no
+knee) and Goodman on the static mean ``sigma_m`` (``sigma_ar = g S / 2``,
+``g = 1 / (1 - sigma_m / S_u)``, ``g = 1`` for compressive means as in :mod:`fatigue_node.sn`):
+
+``D = nu T 2 (g / (2 sigma'_f))^k E[S^k]``
+
+* narrow band (Rayleigh ranges; Bendat 1964): ``nu = nu_0 = sqrt(m2/m0)``,
+  ``E[S^k] = (2 sqrt(2 m0))^k Gamma(1 + k/2)``;
+* Dirlik (1985), ranges from the mixture of an exponential and two Rayleigh densities,
+  ``nu = nu_p = sqrt(m4/m2)``, with ``x_m = m1/m0 sqrt(m2/m4)``, ``gamma = m2 / sqrt(m0 m4)``,
+  ``D1 = 2 (x_m - gamma^2) / (1 + gamma^2)``, ``R = (gamma - x_m - D1^2) / (1 - gamma - D1 +
+  D1^2)``, ``D2 = (1 - gamma - D1 + D1^2) / (1 - R)``, ``D3 = 1 - D1 - D2``,
+  ``Q = 1.25 (gamma - D3 - D2 R) / D1``, and in closed form
+  ``E[S^k] = (2 sqrt(m0))^k [D1 Q^k Gamma(1+k) + 2^(k/2) Gamma(1+k/2) (D2 |R|^k + D3)]``.
+
+References: Dirlik, T. (1985), Application of computers in fatigue analysis, PhD thesis,
+University of Warwick; Welch, P. D. (1967), IEEE Trans. Audio Electroacoust. 15(2).
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+from scipy.special import gammaln
+
+from msg_tools.errors import ParameterError, StateError
+
+from .materials import Material
+
+__all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_damage',
+           'dirlik_pdf', 'goodman_factor']
+
+_STATE_KIND = 'fatigue_node.spectral.StreamingWelch'
+
+
+class StreamingWelch:
+    """Welch PSD of ``P`` channels accumulated block by block.
+
+    Segments of ``nperseg`` samples start every ``nperseg - nperseg // 2`` samples from the
+    first sample of the stream (as ``scipy.signal.welch`` with ``noverlap=nperseg // 2``); a
+    trailing partial segment is not used.
+
+    Parameters
+    ----------
+    n_channels : int
+    fs : float
+        Sampling frequency [Hz].
+    nperseg : int
+        Segment length [samples], >= 8.
+    """
+
+    def __init__(self, n_channels: int, fs: float, nperseg: int = 256):
+        if int(nperseg) < 8:
+            raise ParameterError('spectral_nperseg', 'an integer >= 8', nperseg)
+        if not (fs > 0 and math.isfinite(fs)):
+            raise ParameterError('fs', 'a positive sampling frequency in Hz', fs)
+        self.P = int(n_channels)
+        self.fs = float(fs)
+        self.nperseg = int(nperseg)
+        self.step = self.nperseg - self.nperseg // 2
+        n = self.nperseg
+        self._win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)     # periodic Hann
+        self._scale = 1.0 / (self.fs * np.sum(self._win ** 2))
+        self._buf = np.zeros((0, self.P))
+        self._psd_sum = np.zeros((n // 2 + 1, self.P))
+        self.segments = 0
+        self.n = 0
+        self._sum = np.zeros(self.P)       # for the static mean
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        """Frequencies [Hz], shape (nperseg // 2 + 1,)."""
+        return np.fft.rfftfreq(self.nperseg, 1.0 / self.fs)
+
+    def process(self, x) -> None:
+        """Add samples ``x`` of shape (n, P)."""
+        x = np.asarray(x, dtype=float).reshape(-1, self.P)
+        self.n += x.shape[0]
+        self._sum += x.sum(axis=0)
+        buf = np.vstack([self._buf, x]) if self._buf.size else x
+        n, step = self.nperseg, self.step
+        count = 0 if buf.shape[0] < n else (buf.shape[0] - n) // step + 1
+        if count:
+            idx = np.arange(count)[:, None] * step + np.arange(n)[None, :]
+            seg = buf[idx]                                      # (count, n, P)
+            seg = seg - seg.mean(axis=1, keepdims=True)
+            spec = np.fft.rfft(seg * self._win[None, :, None], axis=1)
+            p = (spec.real ** 2 + spec.imag ** 2) * self._scale
+            p[:, 1:-1 if n % 2 == 0 else None, :] *= 2.0        # one-sided
+            self._psd_sum += p.sum(axis=0)
+            self.segments += count
+        self._buf = buf[count * step:].copy()
+
+    def psd(self) -> Optional[np.ndarray]:
+        """Mean periodogram [unit^2/Hz], shape (nperseg // 2 + 1, P); None before a segment."""
+        return None if self.segments == 0 else self._psd_sum / self.segments
+
+    def mean(self) -> np.ndarray:
+        """Static mean of each channel over all samples seen."""
+        return self._sum / self.n if self.n else np.zeros(self.P)
+
+    def get_state(self) -> dict:
+        return {'kind': _STATE_KIND, 'P': self.P, 'fs': self.fs, 'nperseg': self.nperseg,
+                'buf': self._buf.tolist(), 'psd_sum': self._psd_sum.tolist(),
+                'segments': self.segments, 'n': self.n, 'sum': self._sum.tolist()}
+
+    def set_state(self, state: dict) -> None:
+        if state.get('kind') != _STATE_KIND or state['P'] != self.P or \
+                state['nperseg'] != self.nperseg or state['fs'] != self.fs:
+            raise StateError('StreamingWelch.set_state: state of another PSD estimator')
+        self._buf = np.asarray(state['buf'], dtype=float).reshape(-1, self.P)
+        self._psd_sum = np.asarray(state['psd_sum'], dtype=float)
+        self.segments = int(state['segments'])
+        self.n = int(state['n'])
+        self._sum = np.asarray(state['sum'], dtype=float)
+
+
+def spectral_moments(f, G, orders=(0, 1, 2, 4)) -> dict:
+    """``m_j = int f^j G(f) df`` (trapezoid) for each order j; f [Hz], G one-sided."""
+    f = np.asarray(f, dtype=float)
+    G = np.asarray(G, dtype=float)
+    return {j: float(np.trapezoid(f ** j * G, f)) for j in orders}
+
+
+def goodman_factor(mean: float, material: Material) -> float:
+    """``g = 1 / (1 - sigma_m / S_u)`` (1 for compressive means, inf for sigma_m >= S_u)."""
+    sm = max(float(mean), 0.0)
+    Su = material.ultimate_strength
+    return math.inf if sm >= Su else 1.0 / (1.0 - sm / Su)
+
+
+def _prefactor(material: Material, g: float, k: float) -> float:
+    # 2 (g / (2 sigma'_f))^k, in logs is not needed for k ~ 14 but keeps inf handling simple
+    if math.isinf(g):
+        return math.inf
+    return 2.0 * (g / (2.0 * material.fatigue_strength_coefficient)) ** k
+
+
+def _dirlik_params(m: dict):
+    m0, m1, m2, m4 = m[0], m[1], m[2], m[4]
+    xm = m1 / m0 * math.sqrt(m2 / m4)
+    gam = m2 / math.sqrt(m0 * m4)
+    D1 = 2.0 * (xm - gam ** 2) / (1.0 + gam ** 2)
+    R = (gam - xm - D1 ** 2) / (1.0 - gam - D1 + D1 ** 2)
+    D2 = (1.0 - gam - D1 + D1 ** 2) / (1.0 - R)
+    D3 = 1.0 - D1 - D2
+    Q = 1.25 * (gam - D3 - D2 * R) / D1
+    return D1, D2, D3, Q, R
+
+
+def dirlik_pdf(S, m: dict) -> np.ndarray:
+    """Dirlik's probability density of stress ranges ``S`` [Pa] for moments ``m``."""
+    D1, D2, D3, Q, R = _dirlik_params(m)
+    s0 = 2.0 * math.sqrt(m[0])
+    Z = np.asarray(S, dtype=float) / s0
+    return (D1 / Q * np.exp(-Z / Q) + D2 * Z / R ** 2 * np.exp(-Z ** 2 / (2 * R ** 2))
+            + D3 * Z * np.exp(-Z ** 2 / 2)) / s0
+
+
+def _check(f, G):
+    f = np.asarray(f, dtype=float)
+    G = np.asarray(G, dtype=float)
+    if f.shape != G.shape or f.ndim != 1 or f.size < 3:
+        raise ParameterError('psd', 'frequencies and PSD of the same 1-D shape (>= 3 points)',
+                             f'{f.shape} and {G.shape}')
+    return f, G
+
+
+def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0) -> float:
+    """Dirlik damage [-] of ``duration_s`` seconds of a process with one-sided PSD ``G(f)``.
+
+    Parameters
+    ----------
+    f : array_like, shape (n,)
+        Frequencies [Hz].
+    G : array_like, shape (n,)
+        One-sided stress PSD [Pa^2/Hz].
+    duration_s : float
+    material : Material
+        Basquin constants and S_u (Goodman on ``mean``).
+    mean : float
+        Static mean stress [Pa].
+    """
+    f, G = _check(f, G)
+    m = spectral_moments(f, G)
+    if m[0] <= 0 or m[2] <= 0 or m[4] <= 0:
+        return 0.0
+    k = -1.0 / material.fatigue_strength_exponent
+    D1, D2, D3, Q, R = _dirlik_params(m)
+    ESk = (2.0 * math.sqrt(m[0])) ** k * (
+        D1 * math.exp(k * math.log(Q) + gammaln(1.0 + k)) +
+        math.exp(0.5 * k * math.log(2.0) + gammaln(1.0 + 0.5 * k)) * (D2 * abs(R) ** k + D3))
+    nu_p = math.sqrt(m[4] / m[2])
+    return nu_p * duration_s * _prefactor(material, goodman_factor(mean, material), k) * ESk
+
+
+def narrow_band_damage(f, G, duration_s: float, material: Material, mean: float = 0.0) -> float:
+    """Narrow-band (Rayleigh) damage [-]; arguments as :func:`dirlik_damage`."""
+    f, G = _check(f, G)
+    m = spectral_moments(f, G, orders=(0, 2))
+    if m[0] <= 0 or m[2] <= 0:
+        return 0.0
+    k = -1.0 / material.fatigue_strength_exponent
+    ESk = (2.0 * math.sqrt(2.0 * m[0])) ** k * math.exp(gammaln(1.0 + 0.5 * k))
+    nu0 = math.sqrt(m[2] / m[0])
+    return nu0 * duration_s * _prefactor(material, goodman_factor(mean, material), k) * ESk

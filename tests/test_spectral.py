@@ -1,0 +1,78 @@
+"""Spectral cross-check: streaming Welch vs scipy, Dirlik vs numerical integration and rainflow."""
+import numpy as np
+import pytest
+import scipy.signal as ss
+from scipy.integrate import quad
+
+from fatigue_node.materials import Material, load_material
+from fatigue_node.rainflow import extract_cycles
+from fatigue_node.sn import SNCurve
+from fatigue_node.spectral import (StreamingWelch, dirlik_damage, dirlik_pdf, goodman_factor,
+                                   narrow_band_damage, spectral_moments)
+
+
+def test_streaming_welch_equals_scipy_any_split():
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((5000, 2)) + 3.0
+    w = StreamingWelch(2, 100.0, 256)
+    i = 0
+    while i < len(x):
+        m = int(rng.integers(1, 700))
+        w.process(x[i:i + m])
+        i += m
+    f, P = ss.welch(x, fs=100.0, nperseg=256, axis=0)
+    np.testing.assert_allclose(w.frequencies, f)
+    np.testing.assert_allclose(w.psd(), P, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(w.mean(), x.mean(axis=0))
+
+
+def _process(n, band, fs, seed, scale=100e6, mean=0.0):
+    b, a = ss.butter(4, band, btype='band', fs=fs)
+    y = ss.lfilter(b, a, np.random.default_rng(seed).standard_normal(n))
+    return y / y.std() * scale + mean
+
+
+def test_dirlik_closed_form_equals_numerical_integral():
+    y = _process(100000, [1, 40], 200.0, 1)
+    f, G = ss.welch(y, fs=200.0, nperseg=1024)
+    m = spectral_moments(f, G)
+    mat = load_material()
+    k = 1 / 0.07
+    s0 = np.sqrt(m[0])
+    assert quad(lambda S: dirlik_pdf(S, m), 0, 60 * s0, limit=400)[0] == pytest.approx(1, 1e-8)
+    ESk = quad(lambda S: S ** k * dirlik_pdf(S, m), 0, 80 * s0, limit=400)[0]
+    nu_p = np.sqrt(m[4] / m[2])
+    expected = nu_p * 10.0 * 2 * (1 / (2 * mat.fatigue_strength_coefficient)) ** k * ESk
+    assert dirlik_damage(f, G, 10.0, mat) == pytest.approx(expected, rel=1e-6)
+
+
+def test_narrow_band_process_dirlik_close_to_narrow_band():
+    y = _process(200000, [9, 10], 200.0, 2)
+    f, G = ss.welch(y, fs=200.0, nperseg=2048)
+    mat = load_material()
+    dd, nb = dirlik_damage(f, G, 1000.0, mat), narrow_band_damage(f, G, 1000.0, mat)
+    assert dd == pytest.approx(nb, rel=0.05)
+    assert dd <= nb * 1.001      # narrow band is conservative
+
+
+def test_dirlik_vs_rainflow_wide_band_low_slope():
+    # k = 3 (b = -1/3): the damage is not dominated by a few extreme cycles, so a long record
+    # gives a tight rainflow estimate. Dirlik is typically within ~10 % (Bishop & Sherratt).
+    mat = Material('k3', 1e12, 1e9, -1.0 / 3.0)
+    fs, n = 200.0, 400000
+    y = _process(n, [1, 40], fs, 3)
+    f, G = ss.welch(y, fs=fs, nperseg=1024)
+    D_rf = SNCurve(mat, 'none').damage(extract_cycles(y))
+    assert dirlik_damage(f, G, n / fs, mat) == pytest.approx(D_rf, rel=0.10)
+    assert narrow_band_damage(f, G, n / fs, mat) > D_rf      # conservative on wide band
+
+
+def test_goodman_on_static_mean():
+    mat = load_material()
+    y = _process(50000, [1, 40], 200.0, 4)
+    f, G = ss.welch(y, fs=200.0, nperseg=1024)
+    k = 1 / 0.07
+    d0 = dirlik_damage(f, G, 100.0, mat, mean=0.0)
+    assert dirlik_damage(f, G, 100.0, mat, mean=465.5e6) == pytest.approx(d0 * 2 ** k)
+    assert dirlik_damage(f, G, 100.0, mat, mean=-300e6) == pytest.approx(d0)
+    assert goodman_factor(931e6, mat) == np.inf
