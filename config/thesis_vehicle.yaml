@@ -37,6 +37,8 @@ vehicle_sim:
     seat_damping: 0.0
     seat_x: 0.0
     seat_y: 0.0
+    dt: 0.001                  # s, must equal road_profile.dt (blocks with another step are dropped)
+    odometry_decimation: 10    # nav_msgs/Odometry every 10th sample (100 Hz at dt 0.001)
 
 mount_force:
   ros__parameters:
@@ -64,6 +66,7 @@ mount_force:
     attachment_height: 0.25    # m, mounting surface above the body CG
     gravity: 9.80665           # m/s^2, static preload of the mounts (0 = dynamic only)
     dt: 0.001                  # s, step of /vehicle/body_motion
+    vehicle_params_file: ''    # node only: where the vehicle_sim section is (ros2 run)
     wrench_decimation: 50      # WrenchStamped every 50 samples (20 Hz at dt = 1 ms)
 
 fatigue:

@@ -47,7 +47,7 @@ import scipy.linalg
 import scipy.optimize
 
 from msg_tools.errors import ParameterError
-from msg_tools.params import Param, ParamSchema
+from msg_tools.params import Param, ParamSchema, node_section
 
 from .lti import StateSpace
 
@@ -131,6 +131,9 @@ MOUNT_FORCE_SCHEMA = ParamSchema(NODE, (
           'mounts; 0 = dynamic forces only', 'm/s^2', min=0.0, max=100.0),
     Param('dt', 0.001, 'sample step of the body-motion stream', 's', min=0.0, max=1.0,
           min_exclusive=True),
+    Param('vehicle_params_file', '', 'node only: params file whose vehicle_sim section gives '
+          'the corner geometry (front axle) for the body outline; empty: the vehicle_sim '
+          'defaults (one-process runs and replay pass the section directly)'),
     Param('wrench_decimation', 50, 'publish a WrenchStamped per mount every this many samples',
           '', min=1, max=1000000),
 ))
@@ -644,10 +647,10 @@ def mount_modes(cp: ComponentParams) -> List[Dict[str, Any]]:
 def component_modes(params_tree: Mapping[str, Mapping[str, Any]]) -> List[Dict[str, Any]]:
     """Mount modes of the component configured in a params tree ``{node_name: section}``.
 
-    Uses ``params_tree['mount_force']`` and, if present, ``params_tree['vehicle_sim']`` (body
-    outline). Called by ``suspension-fatigue modes`` when a ``mount_force`` section exists.
+    Uses the ``mount_force`` section and, if present, ``vehicle_sim`` (front axle of the body
+    outline), each with the ``**`` wildcard section overlaid. Called by ``suspension-fatigue modes`` when a ``mount_force`` section exists.
     """
     if NODE not in params_tree:
         raise ParameterError(NODE, 'a mount_force section in the params file', 'none')
-    vehicle = params_tree['vehicle_sim'] if 'vehicle_sim' in params_tree else None
-    return mount_modes(component_params_from_dict(params_tree[NODE], vehicle))
+    vehicle = node_section(params_tree, 'vehicle_sim') if 'vehicle_sim' in params_tree else None
+    return mount_modes(component_params_from_dict(node_section(params_tree, NODE), vehicle))

@@ -103,7 +103,7 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
                               mount_params=params['mount_force'])
         nodes.append(fatigue)
         nodes.append(MountForceNode(context=ctx, parameter_overrides=parameter_overrides(
-            params['mount_force'])))
+            params['mount_force']), vehicle_params=params['vehicle_sim']))
         nodes.append(VehicleSimNode(context=ctx, parameter_overrides=parameter_overrides(
             params['vehicle_sim'])))
         road = RoadProfileNode(context=ctx,
@@ -188,6 +188,9 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     tree['road_profile']['min_subscribers'] = 2 if record else 1
     if record:
         tree['recorder']['output_dir'] = str(out_dir)
+    # Separate processes see only their own section: point them at the sections they share.
+    tree['mount_force']['vehicle_params_file'] = str(params_file)
+    tree['fatigue']['mount_params_file'] = str(params_file)
     import yaml
     params_file.write_text(yaml.safe_dump(
         {n: {'ros__parameters': {k: v for k, v in s.items() if v != []}}

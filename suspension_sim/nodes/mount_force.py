@@ -1,0 +1,237 @@
+"""``mount_force`` node: body motion in, forces of the anti-vibration mounts out (thin adapter).
+
+The maths is :class:`suspension_sim.mounts_stage.MountForceStage` (the component on its mounts,
+base-excited by the body motion, exact FOH simulation). The node needs nothing but the body
+motion, so it serves live ``vehicle_sim`` output as well as recorded or measured body motion:
+re-analysis of other mounting locations or mounts without re-running the vehicle.
+
+Topics (subscribed)
+-------------------
+``vehicle/body_motion`` (std_msgs/Float64MultiArray, RELIABLE, KEEP_LAST 64)
+    Channels ``t, heave, pitch, roll, heave_rate, pitch_rate, roll_rate, heave_acc, pitch_acc,
+    roll_acc`` (m, rad, m/s, rad/s, m/s^2, rad/s^2) at step ``dt``.
+
+Topics (published)
+------------------
+``mounts/forces`` (std_msgs/Float64MultiArray, RELIABLE, KEEP_LAST 64)
+    One block per body-motion block, same time base: ``t`` then ``fx_<m>, fy_<m>, fz_<m>`` [N]
+    for each mount ``<m>`` of ``mount_names``: the force the mount applies on the component,
+    component frame, static preload under ``gravity`` included.
+``mounts/wrench/<m>`` (geometry_msgs/WrenchStamped, BEST_EFFORT, KEEP_LAST 10)
+    Every ``wrench_decimation``-th sample (sample index multiple of it): force [N] of mount
+    ``<m>``, torque 0, ``header.frame_id`` = the mount name, stamp = simulation time.
+``diagnostics`` (diagnostic_msgs/DiagnosticArray, RELIABLE, KEEP_LAST 50)
+    Status ``mount_force`` at 1 Hz and on each change: OK while the stream is clean, WARN once
+    a message was dropped or a gap seen; values blocks, samples, dropped, gaps,
+    missing_samples, overlaps, last_t_s, max_abs_force_n, last_error.
+
+Parameters
+----------
+Every key of ``suspension_sim.component.MOUNT_FORCE_SCHEMA`` (table in docs/mounts.md):
+location (corner | front | cg | center | custom), location_xyz [m], component_mass [kg],
+component_inertia [kg m^2], component_footprint [m], component_thickness [m],
+component_density [kg/m^3], mount_names, mount_positions [m], mount_inset [m],
+mount_stiffness [N/m], mount_damping [N s/m], mount_bolt_stiffness, mount_bolt_damping,
+bolt_diameter, bolt_head_diameter [m], body_length, body_width, body_front_overhang,
+attachment_height [m], gravity [m/s^2], dt [s] (> 0, default 0.001), wrench_decimation (>= 1).
+The body outline's front edge is ``body_front_overhang`` ahead of the front axle, taken from
+the injected ``vehicle_params['corner_x']`` or else the thesis vehicle's 1.15 m.
+
+Bad messages (malformed block, wrong channels or step, a block overlapping samples already
+processed) are dropped, logged (throttled), counted and reported; a gap (missing samples) is
+reported and the block processed (the component state carries over the gap).
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Mapping, Optional
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
+from msg_tools.errors import SuspensionFatigueError
+from msg_tools.nodes.ros_params import declare_schema
+from suspension_sim.component import MOUNT_FORCE_SCHEMA
+from suspension_sim.mounts_stage import MountForceStage
+
+NODE_NAME = 'mount_force'
+
+#: Pipeline streams: a lost block changes every downstream rainflow cycle, so RELIABLE;
+#: KEEP_LAST 64, never KEEP_ALL (ros2_toolchain.md); the source's flow window bounds the queue.
+PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                          reliability=ReliabilityPolicy.RELIABLE)
+#: Wrenches feed viewers only: best effort, a short queue (a late sample is worthless).
+WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
+#: /diagnostics: reliable, depth 50 (architecture.md).
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                             reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_PERIOD = 1.0        # s
+LOG_THROTTLE = 5.0              # s between repeated warnings
+
+
+class MountForceNode(Node):
+    """Mount forces of the component from the body-motion stream.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+    parameter_overrides : list of rclpy.parameter.Parameter, optional
+    vehicle_params : mapping, optional
+        The ``vehicle_sim`` section (front-axle position of the body outline).
+    stage : MountForceStage, optional
+        Injected stage (tests); by default built from the declared parameters.
+    """
+
+    def __init__(self, context=None, parameter_overrides=None,
+                 vehicle_params: Optional[Mapping[str, Any]] = None,
+                 stage: Optional[MountForceStage] = None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.params = declare_schema(self, MOUNT_FORCE_SCHEMA)
+        if vehicle_params is None and self.params['vehicle_params_file']:
+            from msg_tools.params import load_params_file, node_section
+            from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA
+            vehicle_params = VEHICLE_SIM_SCHEMA.validate(node_section(
+                load_params_file(self.params['vehicle_params_file']), 'vehicle_sim'))
+        self.stage = stage if stage is not None else MountForceStage(
+            self.params, self.params['dt'], vehicle_params)
+        self.dt = self.stage.dt
+        self.mounts = self.stage.component.mount_names
+        self.decimation = self.params['wrench_decimation']
+        self.continuity = StreamContinuity(self.dt)
+        self.blocks = 0
+        self.samples = 0
+        self.dropped = 0
+        self.last_t: Optional[float] = None
+        self.max_abs_force = 0.0
+        self.last_error = ''
+        self._status = None
+        self._pub = self.create_publisher(Float64MultiArray, 'mounts/forces', PIPELINE_QOS)
+        self._wrench_pubs = {m: self.create_publisher(WrenchStamped, f'mounts/wrench/{m}',
+                                                      WRENCH_QOS) for m in self.mounts}
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', DIAGNOSTICS_QOS)
+        self._sub = self.create_subscription(Float64MultiArray, 'vehicle/body_motion',
+                                             self.body_motion_callback, PIPELINE_QOS)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        cp = self.stage.component
+        self.get_logger().info(
+            f'{NODE_NAME}: location {cp.location} CG ({cp.cg[0]:.4g}, {cp.cg[1]:.4g}, '
+            f'{cp.cg[2]:.4g}) m, mass {cp.mass:.4g} kg, {cp.n_mounts} mounts '
+            f'{",".join(self.mounts)}, dt {self.dt} s')
+        self.get_logger().info(f'{NODE_NAME} ready')
+
+    # ------------------------------------------------------------------ callbacks
+    def _drop(self, reason: str) -> None:
+        self.dropped += 1
+        self.last_error = reason
+        self.get_logger().warning(f'dropped body-motion block: {reason}',
+                                  throttle_duration_sec=LOG_THROTTLE)
+        self._update_status()
+
+    def body_motion_callback(self, msg: Float64MultiArray) -> None:
+        """Convert, check continuity, compute the forces, publish."""
+        try:
+            block = from_block(msg, self.stage.input_channels, self.dt)
+        except SuspensionFatigueError as exc:
+            self._drop(str(exc))
+            return
+        expected = self.continuity.next_index
+        k0 = int(sample_index(block.t[0], self.dt))
+        if expected is not None and k0 < expected:
+            # Samples already processed: the FOH state cannot go back in time.
+            self.continuity.overlaps += 1
+            self._drop(f'overlap: expected t={expected * self.dt:.9g} s, got '
+                       f't={block.t[0]:.9g} s')
+            return
+        event = self.continuity.check(block)
+        if event is not None:
+            self.last_error = str(event)
+            self.get_logger().warning(f'body motion {event}', throttle_duration_sec=LOG_THROTTLE)
+        try:
+            out = self.stage.process(block)
+        except SuspensionFatigueError as exc:
+            self._drop(str(exc))
+            return
+        self._pub.publish(to_block(out, None))
+        self.blocks += 1
+        self.samples += out.n
+        self.last_t = float(out.t[-1])
+        self.max_abs_force = max(self.max_abs_force, float(np.abs(out.values).max()))
+        self._publish_wrenches(out)
+        self._update_status()
+
+    def _publish_wrenches(self, out) -> None:
+        k = sample_index(out.t, self.dt)
+        rows = np.nonzero(k % self.decimation == 0)[0]
+        for r in rows:
+            t = float(out.t[r])
+            sec = int(np.floor(t))
+            nanosec = min(int(round((t - sec) * 1e9)), 999_999_999)
+            for j, m in enumerate(self.mounts):
+                msg = WrenchStamped()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+                msg.header.frame_id = m
+                f = out.samples[r, 1 + 3 * j:4 + 3 * j]
+                msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(v) for v in f)
+                self._wrench_pubs[m].publish(msg)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _level(self) -> bytes:
+        c = self.continuity
+        return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
+            DiagnosticStatus.OK
+
+    def _update_status(self) -> None:
+        status = (self._level(), self.dropped, self.continuity.gaps)
+        if status != self._status:
+            self._status = status
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        c = self.continuity
+        level = self._level()
+        if level == DiagnosticStatus.OK:
+            message = 'running' if self.blocks else 'waiting for body motion'
+        else:
+            message = f'{self.dropped} dropped, {c.gaps} gap(s), {c.overlaps} overlap(s)'
+        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
+                                  hardware_id='mounts')
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('blocks', self.blocks), ('samples', self.samples), ('dropped', self.dropped),
+            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
+            ('overlaps', c.overlaps), ('last_t_s', self.last_t),
+            ('max_abs_force_n', self.max_abs_force), ('last_error', self.last_error),
+            ('location', self.stage.component.location),
+            ('mounts', ','.join(self.mounts)))]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = MountForceNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SuspensionFatigueError as exc:
+        # A bad parameter: one line, no traceback, non-zero exit.
+        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':  # pragma: no cover
+    main()
