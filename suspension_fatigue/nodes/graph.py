@@ -64,7 +64,7 @@ def _ensure_localhost_discovery(env=os.environ) -> None:
 
 def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
                     stall_timeout: float = 30.0, record: bool = True,
-                    executor_kind: str = 'events') -> Dict:
+                    executor_kind: str = 'single') -> Dict:
     """Run the graph in this process; return the fatigue stage's summary (dict).
 
     Parameters
@@ -127,7 +127,9 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
             if time.monotonic() - last_progress_wall > stall_timeout:
                 raise GraphError(f'the graph made no progress for {stall_timeout:g} s '
                                  f'(source at t={road.sim_time} s, acknowledged t={acked} s)')
-        summary = fatigue.finish_and_summarize()
+        # The same end-of-stream closing as offline replay (OfflinePipeline.finish).
+        fatigue.stage.finish(residue=params['fatigue']['residue'])
+        summary = fatigue.stage.summary()
         summary.setdefault('stream', {})
         summary['stream'].update({'blocks_published': road.blocks_published,
                                   'samples_published': road.samples_published})

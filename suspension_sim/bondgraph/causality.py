@@ -16,7 +16,7 @@ Causality is stored on each bond as ``effort_to_head`` (the causal stroke at the
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional
 
 from msg_tools.errors import ModelError
 

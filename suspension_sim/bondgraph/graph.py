@@ -178,7 +178,7 @@ class BondGraph:
         from .causality import assign_causality
         return assign_causality(self)
 
-    def state_space(self):
-        """The linear state equations; see :func:`~suspension_sim.bondgraph.equations.state_space`."""
+    def state_space(self, input_order: Optional[Sequence[str]] = None):
+        """The linear state equations (:func:`.equations.state_space`)."""
         from .equations import state_space
-        return state_space(self)
+        return state_space(self, input_order)

@@ -1,0 +1,217 @@
+"""``vehicle_sim`` node: road profile blocks -> body motion, state and odometry.
+
+Thin adapter around :class:`suspension_sim.vehicle.VehicleStage` (exact FOH simulation of the
+bond-graph vehicle model, ``docs/vehicle.md``).
+
+Topics
+------
+``road/profile`` (subscribed; std_msgs/Float64MultiArray, RELIABLE, KEEP_LAST 64)
+    channels ``t, z_fl, z_fr, z_rl, z_rr`` (m), ``zd_fl, zd_fr, zd_rl, zd_rr`` (m/s), step ``dt``.
+``vehicle/body_motion`` (published; Float64MultiArray, RELIABLE, KEEP_LAST 64)
+    ``t, heave`` (m), ``pitch, roll`` (rad), rates (m/s, rad/s), accelerations (m/s^2,
+    rad/s^2), one block per road block, same time base.
+``vehicle/state`` (published; Float64MultiArray, RELIABLE, KEEP_LAST 64)
+    ``t`` then every model state by name (momenta N s / kg m^2/s, deflections m).
+``vehicle/odometry`` (published; nav_msgs/Odometry, BEST_EFFORT, KEEP_LAST 10)
+    every ``odometry_decimation``-th sample (by sample index): pose z = heave, orientation
+    from roll and pitch (quaternion, ISO 8855 frame ``body`` in ``world``), twist z and
+    angular x/y rates; header stamp = simulation time.
+``diagnostics`` (published; diagnostic_msgs/DiagnosticArray, RELIABLE, KEEP_LAST 50)
+    counts of blocks, samples, dropped blocks, gaps, overlaps; on change and every 1 s.
+
+Parameters
+----------
+:data:`suspension_sim.vehicle.VEHICLE_SIM_SCHEMA` (``model``, masses kg, inertias kg m^2,
+corner positions m, stiffness N/m, damping N s/m, seat, ``dt`` s (0, 1], the road step,
+``odometry_decimation`` >= 1); validated at start-up (a bad value stops the node with the key
+named), not changeable at run time.
+
+Bad blocks (malformed, wrong channels or step, samples already processed) are dropped, logged
+(throttled), counted and reported; a gap is reported and the block processed (the FOH
+interpolates over the gap, which the diagnostics make visible).
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
+from msg_tools.errors import SuspensionFatigueError
+from msg_tools.nodes.ros_params import declare_schema
+from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA, VehicleStage
+
+NODE_NAME = 'vehicle_sim'
+
+#: Pipeline streams: a lost block changes every downstream rainflow cycle, so RELIABLE;
+#: KEEP_LAST 64, never KEEP_ALL (ros2_toolchain.md); the source's flow window bounds the queue.
+PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                          reliability=ReliabilityPolicy.RELIABLE)
+#: Odometry feeds viewers only: best effort, short queue (a late pose is worthless).
+ODOMETRY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                          reliability=ReliabilityPolicy.BEST_EFFORT)
+#: /diagnostics: reliable, depth 50 (architecture.md).
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                             reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_PERIOD = 1.0        # s
+LOG_THROTTLE = 5.0              # s between repeated warnings
+
+
+def _quaternion(roll: float, pitch: float):
+    """(x, y, z, w) of R = Ry(pitch) Rx(roll) (yaw 0), ISO 8855 angles in rad."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    return sr * cp, cr * sp, -sr * sp, cr * cp
+
+
+class VehicleSimNode(Node):
+    """Vehicle simulation from the road stream (see the module docstring for the topics).
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+    parameter_overrides : list of rclpy.parameter.Parameter, optional
+    stage : VehicleStage, optional
+        Injected stage (tests); by default built from the declared parameters.
+    """
+
+    def __init__(self, context=None, parameter_overrides=None,
+                 stage: Optional[VehicleStage] = None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.params = declare_schema(self, VEHICLE_SIM_SCHEMA)
+        self.dt = self.params['dt']
+        self.stage = stage if stage is not None else VehicleStage(self.params, self.dt)
+        self.decimation = self.params['odometry_decimation']
+        self.continuity = StreamContinuity(self.dt)
+        self.blocks = 0
+        self.samples = 0
+        self.dropped = 0
+        self.last_t: Optional[float] = None
+        self.last_error = ''
+        self._status = None
+        self._body_pub = self.create_publisher(Float64MultiArray, 'vehicle/body_motion',
+                                               PIPELINE_QOS)
+        self._state_pub = self.create_publisher(Float64MultiArray, 'vehicle/state',
+                                                PIPELINE_QOS)
+        self._odom_pub = self.create_publisher(Odometry, 'vehicle/odometry', ODOMETRY_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', DIAGNOSTICS_QOS)
+        self._sub = self.create_subscription(Float64MultiArray, 'road/profile',
+                                             self.road_profile_callback, PIPELINE_QOS)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        self.get_logger().info(f'{NODE_NAME}: model {self.params["model"]}, '
+                               f'{self.stage.model.n_states} states, dt {self.dt} s')
+        self.get_logger().info(f'{NODE_NAME} ready')
+
+    # ------------------------------------------------------------------ callbacks
+    def _drop(self, reason: str) -> None:
+        self.dropped += 1
+        self.last_error = reason
+        self.get_logger().warning(f'dropped road block: {reason}',
+                                  throttle_duration_sec=LOG_THROTTLE)
+        self._update_status()
+
+    def road_profile_callback(self, msg: Float64MultiArray) -> None:
+        try:
+            block = from_block(msg, VehicleStage.input_channels, dt=self.dt)
+        except SuspensionFatigueError as exc:
+            self._drop(str(exc))
+            return
+        nxt = self.continuity.next_index
+        if nxt is not None and int(sample_index(block.t[0], self.dt)) < nxt:
+            # Samples already processed: the FOH state cannot go back in time.
+            self.continuity.check(block)
+            self._drop(f'block starts at t={block.t[0]:.9g} s, before the next expected '
+                       f'sample t={nxt * self.dt:.9g} s')
+            return
+        event = self.continuity.check(block)
+        if event is not None:
+            self.get_logger().warning(f'road profile {event}', throttle_duration_sec=LOG_THROTTLE)
+        try:
+            body, state = self.stage.process_with_state(block)
+            body_msg = to_block(body, None)
+            state_msg = to_block(state, None)
+        except SuspensionFatigueError as exc:
+            self._drop(str(exc))
+            return
+        self._body_pub.publish(body_msg)
+        self._state_pub.publish(state_msg)
+        self._publish_odometry(body)
+        self.blocks += 1
+        self.samples += body.n
+        self.last_t = float(body.t[-1])
+        self._update_status()
+
+    def _publish_odometry(self, body) -> None:
+        k = sample_index(body.t, self.dt)
+        rows = (k % self.decimation == 0).nonzero()[0]
+        for i in rows:
+            t, heave, pitch, roll, vz, wy, wx = (float(body.samples[i, j]) for j in
+                                                 (0, 1, 2, 3, 4, 5, 6))
+            msg = Odometry()
+            sec = math.floor(t)
+            msg.header.stamp.sec = int(sec)
+            msg.header.stamp.nanosec = min(int(round((t - sec) * 1e9)), 999_999_999)
+            msg.header.frame_id = 'world'
+            msg.child_frame_id = 'body'
+            msg.pose.pose.position.z = heave
+            q = msg.pose.pose.orientation
+            q.x, q.y, q.z, q.w = _quaternion(roll, pitch)
+            msg.twist.twist.linear.z = vz
+            msg.twist.twist.angular.x = wx
+            msg.twist.twist.angular.y = wy
+            self._odom_pub.publish(msg)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _level(self) -> bytes:
+        c = self.continuity
+        return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
+            DiagnosticStatus.OK
+
+    def _update_status(self) -> None:
+        status = (self._level(), self.dropped, self.continuity.gaps)
+        if status != self._status:
+            self._status = status
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        c = self.continuity
+        level = self._level()
+        if level == DiagnosticStatus.OK:
+            message = 'running' if self.blocks else 'waiting for road profile'
+        else:
+            message = f'{self.dropped} dropped, {c.gaps} gap(s), {c.overlaps} overlap(s)'
+        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
+                                  hardware_id='vehicle')
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('blocks', self.blocks), ('samples', self.samples), ('dropped', self.dropped),
+            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
+            ('overlaps', c.overlaps), ('last_t_s', self.last_t),
+            ('last_error', self.last_error), ('model', self.params['model']))]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = VehicleSimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':  # pragma: no cover
+    main()

@@ -1,0 +1,510 @@
+"""Vehicle models assembled as bond graphs from reusable sub-graphs (pure; no ROS).
+
+Models (thesis ch. 3: quarter, half and full car bond graphs; the full car with a mounted
+component, Fig. 3-20), all linear, small angles, about the static equilibrium (gravity and the
+static spring preloads cancel and are left out):
+
+``quarter_car``
+    The FL corner: sprung mass = the FL corner's static share of the body mass,
+    ``M * (-x_rl) / (x_fl - x_rl) / 2``; inputs ``z_fl, zd_fl``. 4 states.
+``half_car``
+    Pitch plane, the left track: half the body mass and half the pitch inertia on the FL and
+    RL corners; inputs ``z_fl, z_rl, zd_fl, zd_rl``. 8 states.
+``full_car``
+    7 DOF: body heave, pitch, roll and four unsprung masses. 15 states (7 momenta, 8 spring
+    deflections); one eigenvalue is exactly zero (see below).
+``full_car_seat``
+    ``full_car`` plus a passenger seat mass on a spring-damper at ``(seat_x, seat_y)``. 17
+    states.
+
+Sub-graphs (each a function adding elements and bonds to a :class:`BondGraph`):
+:func:`add_rigid_body_hpr` (heave/pitch/roll 1-junctions with their I's), :func:`add_link`
+(a spring-damper between two velocity points: one 0-junction summing the kinematic flows of
+side A and, negated, of side B, then a 1-junction with C and R), lever arms as TFs (moduli
+``-x`` for pitch, ``+y`` for roll, ISO 8855), tyres as links from a road flow source ``Sf``.
+
+Conventions. Suspension state ``q_susp_<c>`` = body-corner minus unsprung displacement
+(m, extension positive); tyre state ``q_tire_<c>`` = road minus unsprung displacement
+(m, compression positive); momenta ``p_heave`` (N s), ``p_pitch``, ``p_roll`` (kg m^2/s),
+``p_unsprung_<c>`` (N s).
+
+Body displacements are not bond-graph states (velocity-source road inputs). They are output
+exactly from the deflection states and the road elevations, which enter as extra inputs
+through ``D`` only: body-corner elevation ``z_c = z_road - q_tire + q_susp``, and
+``(heave, pitch, roll) = pinv(G) z_c`` with ``G`` rows ``(1, -x_i, y_i)``. This is exact
+whenever the initial state is consistent with the road (``z_c(0)`` in the range of ``G``;
+zero state and a road starting at zero elevation, or any static equilibrium), because
+``d/dt z_c`` is then the body-point velocity, in the range of ``G``. The zero eigenvalue of
+the full car is the warp combination ``w^T (q_tire + q_susp)`` with ``w^T G = 0``: it
+integrates the road's warp ``w^T zd`` and stores a self-equilibrated (warp) force pattern;
+the 14-state displacement form has the road elevation as input instead.
+"""
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+from msg_tools.errors import ModelError, ParameterError
+from msg_tools.params import Param, ParamSchema
+
+from .bondgraph import C, I, IField, One, R, Sf, TF, Zero
+from .bondgraph.graph import BondGraph
+from .lti import StateSpace
+
+__all__ = ['CORNERS', 'MODELS', 'VEHICLE_SIM_SCHEMA', 'validate_vehicle_params',
+           'build_vehicle_model', 'build_full_car_with_component', 'model_corners',
+           'BODY_OUTPUTS', 'add_rigid_body_hpr', 'add_link', 'body_point_kinematics',
+           'VehicleStage']
+
+CORNERS = ('fl', 'fr', 'rl', 'rr')
+MODELS = ('quarter_car', 'half_car', 'full_car', 'full_car_seat')
+#: the body-motion outputs every model has (zero rows where a model lacks the DOF)
+BODY_OUTPUTS = (('body_heave', 'm'), ('body_pitch', 'rad'), ('body_roll', 'rad'),
+                ('body_heave_rate', 'm/s'), ('body_pitch_rate', 'rad/s'),
+                ('body_roll_rate', 'rad/s'), ('body_heave_acc', 'm/s^2'),
+                ('body_pitch_acc', 'rad/s^2'), ('body_roll_acc', 'rad/s^2'))
+
+_N = 'vehicle_sim'
+VEHICLE_SIM_SCHEMA = ParamSchema(_N, (
+    Param('model', 'full_car', 'vehicle model', choices=MODELS),
+    Param('body_mass', 1136.0, 'sprung (body) mass M, thesis Table 3-2', 'kg', 0.0, 1e5, True),
+    Param('body_roll_inertia', 460.0, 'body roll inertia Ixx about the CG, Table 3-2',
+          'kg m^2', 0.0, 1e6, True),
+    Param('body_pitch_inertia', 2160.0, 'body pitch inertia Iyy about the CG, Table 3-2',
+          'kg m^2', 0.0, 1e6, True),
+    Param('corner_x', (1.15, 1.15, -1.65, -1.65), 'corner x forward of the body CG, FL FR RL RR',
+          'm', -10.0, 10.0, length=4),
+    Param('corner_y', (0.5, -0.5, 0.5, -0.5), 'corner y left of the body CG, FL FR RL RR', 'm',
+          -5.0, 5.0, length=4),
+    Param('spring_stiffness', (36297.0, 36297.0, 19620.0, 19620.0),
+          'suspension stiffness K1..K4, Table 3-2', 'N/m', 0.0, 1e8, True, length=4),
+    Param('damping', (3924.0, 3924.0, 2943.0, 2943.0), 'suspension damping C1..C4, Table 3-2',
+          'N s/m', 0.0, 1e7, length=4),
+    Param('unsprung_mass', (63.0, 63.0, 60.0, 60.0), 'unsprung mass M1..M4, Table 3-2', 'kg',
+          0.0, 1e4, True, length=4),
+    Param('tire_stiffness', (200000.0,) * 4, 'tyre vertical stiffness (chosen, not in the '
+          'thesis)', 'N/m', 0.0, 1e9, True, length=4),
+    Param('tire_damping', (0.0,) * 4, 'tyre vertical damping', 'N s/m', 0.0, 1e6, length=4),
+    Param('seat_mass', 0.0, 'seat + passenger mass (> 0 with full_car_seat)', 'kg', 0.0, 1e3),
+    Param('seat_stiffness', 0.0, 'seat stiffness (> 0 with full_car_seat)', 'N/m', 0.0, 1e8),
+    Param('seat_damping', 0.0, 'seat damping', 'N s/m', 0.0, 1e6),
+    Param('seat_x', 0.0, 'seat x forward of the body CG', 'm', -10.0, 10.0),
+    Param('seat_y', 0.0, 'seat y left of the body CG', 'm', -5.0, 5.0),
+    Param('dt', 0.001, 'time step of the road stream (blocks with another step are rejected)',
+          's', 0.0, 1.0, True),
+    Param('odometry_decimation', 10, 'publish nav_msgs/Odometry every N-th sample', '', 1,
+          1e9),
+))
+
+
+def validate_vehicle_params(params: Dict) -> Dict:
+    """Validate ``params`` (a ``vehicle_sim`` section) with :data:`VEHICLE_SIM_SCHEMA` and the
+    cross-key rules; returns the full validated dict. Raises ParameterError naming the key."""
+    p = VEHICLE_SIM_SCHEMA.validate(params)
+    if p['model'] == 'full_car_seat':
+        for key in ('seat_mass', 'seat_stiffness'):
+            if not p[key] > 0:
+                raise ParameterError(f'{_N}.{key}', 'a number > 0 with model full_car_seat',
+                                     p[key])
+    x, y = np.array(p['corner_x']), np.array(p['corner_y'])
+    if p['model'] == 'quarter_car' or p['model'] == 'half_car':
+        if not x[0] > x[2]:
+            raise ParameterError(f'{_N}.corner_x', 'the FL corner forward of the RL corner',
+                                 list(p['corner_x']))
+    if p['model'] == 'quarter_car' and not (x[0] > 0 > x[2]):
+        raise ParameterError(f'{_N}.corner_x', 'the body CG between the FL and RL axles '
+                             '(x_fl > 0 > x_rl) for the quarter car load share',
+                             list(p['corner_x']))
+    if p['model'] in ('full_car', 'full_car_seat'):
+        G = np.column_stack([np.ones(4), -x, y])
+        if np.linalg.matrix_rank(G, tol=1e-9) < 3:
+            raise ParameterError(f'{_N}.corner_y', 'corners not all on one line (with corner_x)',
+                                 list(p['corner_y']))
+    return p
+
+
+def model_corners(model: str) -> tuple:
+    """The corners (of :data:`CORNERS`) a model uses: quarter FL, half FL+RL, full all four."""
+    return {'quarter_car': ('fl',), 'half_car': ('fl', 'rl')}.get(model, CORNERS)
+
+
+# -- sub-graphs --------------------------------------------------------------------------------
+def add_rigid_body_hpr(g: BondGraph, mass: float, pitch_inertia=None, roll_inertia=None,
+                       prefix: str = '') -> Dict[str, str]:
+    """Heave (and optionally pitch, roll) 1-junctions with their inertias.
+
+    Returns ``{'heave': j, 'pitch': j, 'roll': j}`` junction names (only those created).
+    States ``p_<prefix>heave`` (N s), ``p_<prefix>pitch``, ``p_<prefix>roll`` (kg m^2/s).
+    """
+    out = {}
+    for dof, inertia, unit_f, unit_p in (('heave', mass, 'm/s', 'N s'),
+                                         ('pitch', pitch_inertia, 'rad/s', 'kg m^2/s'),
+                                         ('roll', roll_inertia, 'rad/s', 'kg m^2/s')):
+        if inertia is None:
+            continue
+        j = f'{prefix}{dof}'
+        g.add(One(j, unit_f=unit_f))
+        g.add(I(f'I_{prefix}{dof}', inertia, state_name=f'p_{prefix}{dof}', state_unit=unit_p,
+                unit_f=unit_f))
+        g.bond(j, f'I_{prefix}{dof}')
+        out[dof] = j
+    return out
+
+
+def body_point_kinematics(body: Dict[str, str], x: float, y: float, h: float = 0.0):
+    """Flow terms of a body point's velocity (ISO 8855, small angles), per axis.
+
+    Returns ``{'x': [(junction, modulus)], 'y': [...], 'z': [...]}`` for
+    ``v = (h pitch', -h roll', heave' - x pitch' + y roll')``; zero moduli left out.
+    """
+    terms = {'x': [('pitch', h)], 'y': [('roll', -h)],
+             'z': [('heave', 1.0), ('pitch', -x), ('roll', y)]}
+    return {ax: [(body[d], m) for d, m in t if d in body and m != 0.0]
+            for ax, t in terms.items()}
+
+
+def add_link(g: BondGraph, name: str, side_a, side_b, stiffness: float, damping: float,
+             state_name: str, unit_e: str = 'N', unit_f: str = 'm/s') -> str:
+    """A spring-damper between velocity points A and B: ``F = k q + c q'``, ``q' = v_A - v_B``.
+
+    ``side_a`` / ``side_b``: lists of ``(junction_or_source, modulus)`` whose weighted flows
+    sum to the velocity of A / B. ``F`` acts on B in the positive direction and on A in the
+    negative one: ``F = k (u_A - u_B) + c (v_A - v_B)`` with ``u`` displacements.
+    Returns the name of the link's 0-junction (its effort is ``F``).
+    """
+    if not (stiffness > 0 or damping > 0):
+        raise ModelError(f'link {name!r}: stiffness or damping must be > 0')
+    j0 = f'{name}'
+    g.add(Zero(j0, unit_e=unit_e, unit_f=unit_f))
+    for sign, side in ((1.0, side_a), (-1.0, side_b)):
+        for k, (src, modulus) in enumerate(side):
+            m = sign * modulus
+            if m == 1.0:
+                g.bond(src, j0)
+            else:
+                tf = f'TF_{name}_{"a" if sign > 0 else "b"}{k}'
+                g.add(TF(tf, m))
+                g.bond(src, tf)
+                g.bond(tf, j0)
+    jr = f'{name}_rel'
+    g.add(One(jr, unit_e=unit_e, unit_f=unit_f))
+    g.bond(j0, jr)
+    if stiffness > 0:
+        g.add(C(f'C_{name}', 1.0 / stiffness, state_name=state_name, state_unit='m'))
+        g.bond(jr, f'C_{name}')
+    if damping > 0:
+        g.add(R(f'R_{name}', damping))
+        g.bond(jr, f'R_{name}')
+    return j0
+
+
+def _add_corner(g: BondGraph, c: str, body_terms, k_s, c_s, m_u, k_t, c_t) -> None:
+    """Unsprung mass, tyre link from the road ``Sf``, suspension link to the body point."""
+    g.add(Sf(f'road_{c}', input_name=f'zd_{c}', unit='m/s'))
+    g.add(One(f'unsprung_{c}', unit_f='m/s'))
+    g.add(I(f'I_unsprung_{c}', m_u, state_name=f'p_unsprung_{c}', state_unit='N s'))
+    g.bond(f'unsprung_{c}', f'I_unsprung_{c}')
+    add_link(g, f'tire_{c}', [(f'road_{c}', 1.0)], [(f'unsprung_{c}', 1.0)], k_t, c_t,
+             f'q_tire_{c}')
+    add_link(g, f'susp_{c}', body_terms, [(f'unsprung_{c}', 1.0)], k_s, c_s, f'q_susp_{c}')
+
+
+def _corner_geometry(p, corners):
+    idx = [CORNERS.index(c) for c in corners]
+    return np.array(p['corner_x'])[idx], np.array(p['corner_y'])[idx], idx
+
+
+def _assemble_vehicle(p: Dict, model: str):
+    """The vehicle bond graph; returns (graph, body junctions, corners, G, dofs)."""
+    corners = model_corners(model)
+    x, y, idx = _corner_geometry(p, corners)
+    g = BondGraph(model)
+    M = p['body_mass']
+    if model == 'quarter_car':
+        # static load share of the FL corner: M * b / (a + b) / 2, a = x_fl, b = -x_rl
+        a, b = p['corner_x'][0], -p['corner_x'][2]
+        M = M * b / (a + b) / 2.0
+        body = add_rigid_body_hpr(g, M)
+        dofs = ('heave',)
+    elif model == 'half_car':
+        body = add_rigid_body_hpr(g, M / 2.0, pitch_inertia=p['body_pitch_inertia'] / 2.0)
+        dofs = ('heave', 'pitch')
+    else:
+        body = add_rigid_body_hpr(g, M, p['body_pitch_inertia'], p['body_roll_inertia'])
+        dofs = ('heave', 'pitch', 'roll')
+    for c, xi, yi, i in zip(corners, x, y, idx):
+        _add_corner(g, c, body_point_kinematics(body, xi, yi)['z'], p['spring_stiffness'][i],
+                    p['damping'][i], p['unsprung_mass'][i], p['tire_stiffness'][i],
+                    p['tire_damping'][i])
+    cols = {'heave': np.ones(len(corners)), 'pitch': -x, 'roll': y}
+    G = np.column_stack([cols[d] for d in dofs])
+    return g, body, corners, G, dofs
+
+
+def _add_body_outputs(g: BondGraph, body, corners, G, dofs, masses) -> None:
+    """body_* outputs: displacements from deflections + road elevations (D), rates, accs."""
+    for c in corners:
+        g.add_input(f'z_{c}', 'm')
+    P = np.linalg.pinv(G)            # (len(dofs), len(corners))
+    for dof, unit in (('heave', 'm'), ('pitch', 'rad'), ('roll', 'rad')):
+        terms = []
+        if dof in dofs:
+            row = P[dofs.index(dof)]
+            for c, w in zip(corners, row):
+                # z_c = z_road - q_tire + q_susp
+                terms += [('u', f'z_{c}', w), ('x', f'q_tire_{c}', -w), ('x', f'q_susp_{c}', w)]
+        g.output_terms(f'body_{dof}', terms, unit)
+    for dof, unit in (('heave', 'm/s'), ('pitch', 'rad/s'), ('roll', 'rad/s')):
+        terms = [('f', f'I_{dof}', 0, 1.0)] if dof in dofs else []
+        g.output_terms(f'body_{dof}_rate', terms, unit)
+    for dof, unit in (('heave', 'm/s^2'), ('pitch', 'rad/s^2'), ('roll', 'rad/s^2')):
+        terms = [('e', f'I_{dof}', 0, 1.0 / masses[dof])] if dof in dofs else []
+        g.output_terms(f'body_{dof}_acc', terms, unit)
+
+
+def _add_corner_outputs(g: BondGraph, corners, p) -> None:
+    for c in corners:
+        g.output_terms(f'susp_deflection_{c}', [('x', f'q_susp_{c}', 1.0)], 'm')
+        g.output_terms(f'susp_force_{c}', [('e', f'susp_{c}', 0, 1.0)], 'N')
+        g.output_terms(f'tire_force_{c}', [('e', f'tire_{c}', 0, 1.0)], 'N')
+        g.output_terms(f'unsprung_vel_{c}', [('f', f'I_unsprung_{c}', 0, 1.0)], 'm/s')
+
+
+def _input_order(corners):
+    return [f'z_{c}' for c in corners] + [f'zd_{c}' for c in corners]
+
+
+def _body_masses(g: BondGraph, dofs):
+    return {d: g.element(f'I_{d}').parameter for d in dofs}
+
+
+def build_vehicle_model(params: Dict) -> StateSpace:
+    """The vehicle model of ``params['model']`` as a state-space model (from its bond graph).
+
+    Parameters
+    ----------
+    params : dict
+        A ``vehicle_sim`` parameter section (validated with :data:`VEHICLE_SIM_SCHEMA`; missing
+        keys take the defaults, unknown keys are an error).
+
+    Returns
+    -------
+    StateSpace
+        Inputs ``z_<c>`` (m, road elevation, enters through D only) then ``zd_<c>`` (m/s, road
+        velocity) for the model's corners (:func:`model_corners`); outputs
+        :data:`BODY_OUTPUTS`, then per corner ``susp_deflection_<c>`` (m), ``susp_force_<c>``,
+        ``tire_force_<c>`` (N, dynamic part), ``unsprung_vel_<c>`` (m/s), and for the seat
+        model ``seat_heave`` (m), ``seat_vel`` (m/s), ``seat_acc`` (m/s^2).
+    """
+    p = validate_vehicle_params(params)
+    model = p['model']
+    g, body, corners, G, dofs = _assemble_vehicle(p, model)
+    if model == 'full_car_seat':
+        sx, sy = p['seat_x'], p['seat_y']
+        g.add(One('seat', unit_f='m/s'))
+        g.add(I('I_seat', p['seat_mass'], state_name='p_seat', state_unit='N s'))
+        g.bond('seat', 'I_seat')
+        add_link(g, 'seat_link', body_point_kinematics(body, sx, sy)['z'], [('seat', 1.0)],
+                 p['seat_stiffness'], p['seat_damping'], 'q_seat')
+    _add_body_outputs(g, body, corners, G, dofs, _body_masses(g, dofs))
+    _add_corner_outputs(g, corners, p)
+    if model == 'full_car_seat':
+        P = np.linalg.pinv(G)
+        sx, sy = p['seat_x'], p['seat_y']
+        # seat elevation = body point elevation - q_seat (q_seat = body point - seat)
+        point = np.array([1.0, -sx, sy]) @ P
+        terms = [('x', 'q_seat', -1.0)]
+        for c, w in zip(corners, point):
+            terms += [('u', f'z_{c}', w), ('x', f'q_tire_{c}', -w), ('x', f'q_susp_{c}', w)]
+        g.output_terms('seat_heave', terms, 'm')
+        g.output_terms('seat_vel', [('f', 'I_seat', 0, 1.0)], 'm/s')
+        g.output_terms('seat_acc', [('e', 'I_seat', 0, 1.0 / p['seat_mass'])], 'm/s^2')
+    return g.state_space(input_order=_input_order(corners))
+
+
+def _as_array(name, value, shape):
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape or not np.isfinite(a).all():
+        raise ParameterError(name, f'a finite array of shape {shape}', a.shape
+                             if a.shape != shape else value)
+    return a
+
+
+def build_full_car_with_component(vehicle_params: Dict, component_mass: float,
+                                  component_inertia, component_cg, mount_points,
+                                  mount_stiffness, mount_damping) -> StateSpace:
+    """Full car (7 DOF) with a rigid component on N three-axis mounts (thesis Fig. 3-20).
+
+    The vehicle body moves in heave, pitch and roll only (its x, y and yaw are held); the
+    component is a 6-DOF rigid body (translations of its CG and small rotations, linearized
+    Euler equations ``J w' = torque``). Mount ``i`` joins the body point ``r_i`` to the
+    component point at the same place (``d_i = r_i - component_cg`` from the component CG)
+    with a spring ``k_i`` and damper ``c_i`` per body axis; the mount force on the component
+    is ``F = K (u_body(r_i) - u_component(r_i)) + C (rates)``. Axes ISO 8855 body frame (the
+    component frame coincides with it for small motion). An axis with both ``k`` and ``c``
+    zero is left free.
+
+    Parameters
+    ----------
+    vehicle_params : dict
+        A ``vehicle_sim`` section (its ``model`` is ignored: always the full car).
+    component_mass : float
+        kg, > 0.
+    component_inertia : array_like, (3, 3)
+        Inertia tensor about the component CG in body axes, kg m^2, symmetric positive definite.
+    component_cg : array_like, (3,)
+        Component CG relative to the body CG, body frame, m.
+    mount_points : array_like, (N, 3)
+        Attachment points relative to the body CG, body frame, m.
+    mount_stiffness, mount_damping : array_like, (N, 3)
+        Per mount and axis (x, y, z): N/m (>= 0) and N s/m (>= 0).
+
+    Returns
+    -------
+    StateSpace
+        Inputs ``z_fl..z_rr`` (m), ``zd_fl..zd_rr`` (m/s); outputs :data:`BODY_OUTPUTS`, the
+        corner outputs of :func:`build_vehicle_model`, ``fx_<i>, fy_<i>, fz_<i>`` (N, force of
+        mount ``i`` on the component, ``i`` = 0..N-1), component CG velocity
+        ``component_v{x,y,z}`` (m/s), angular velocity ``component_w{x,y,z}`` (rad/s) and CG
+        acceleration ``component_a{x,y,z}`` (m/s^2). States: the full car's 15, the
+        component's 6 momenta (``p_component_{x,y,z}`` N s, ``p_component_w{x,y,z}``
+        kg m^2/s) and one deflection ``q_mount<i>_{x,y,z}`` (m) per stiff mount axis.
+    """
+    p = dict(vehicle_params)
+    p['model'] = 'full_car'
+    p = validate_vehicle_params(p)
+    m = float(component_mass)
+    if not (np.isfinite(m) and m > 0):
+        raise ParameterError('component_mass', 'a positive finite mass in kg', component_mass)
+    J = _as_array('component_inertia', component_inertia, (3, 3))
+    cg = _as_array('component_cg', component_cg, (3,))
+    pts = np.asarray(mount_points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1 or not np.isfinite(pts).all():
+        raise ParameterError('mount_points', 'a finite array of shape (N, 3), N >= 1',
+                             pts.shape)
+    n_m = pts.shape[0]
+    K = _as_array('mount_stiffness', mount_stiffness, (n_m, 3))
+    Cd = _as_array('mount_damping', mount_damping, (n_m, 3))
+    for name, arr in (('mount_stiffness', K), ('mount_damping', Cd)):
+        if (arr < 0).any():
+            raise ParameterError(name, 'values >= 0', arr.tolist())
+    if not np.allclose(J, J.T, rtol=1e-9, atol=0) or np.linalg.eigvalsh(J).min() <= 0:
+        raise ParameterError('component_inertia', 'a symmetric positive definite (3, 3) '
+                             'matrix in kg m^2', J.tolist())
+
+    g, body, corners, G, dofs = _assemble_vehicle(p, 'full_car')
+    comp = {}
+    for ax in 'xyz':
+        j = f'component_v{ax}'
+        g.add(One(j, unit_f='m/s'))
+        g.add(I(f'I_component_{ax}', m, state_name=f'p_component_{ax}', state_unit='N s'))
+        g.bond(j, f'I_component_{ax}')
+        comp[ax] = j
+    g.add(IField('J_component', J, state_names=('p_component_wx', 'p_component_wy',
+                                                 'p_component_wz'), state_unit='kg m^2/s'))
+    for ax in 'xyz':
+        j = f'component_w{ax}'
+        g.add(One(j, unit_f='rad/s'))
+        comp['w' + ax] = j
+    for ax in 'xyz':
+        g.bond(comp['w' + ax], 'J_component')
+    mount_junctions = []
+    for i in range(n_m):
+        r = pts[i]
+        d = r - cg
+        kin_b = body_point_kinematics(body, r[0], r[1], r[2])
+        # component point velocity v_c + w x d
+        kin_c = {'x': [(comp['x'], 1.0), (comp['wy'], d[2]), (comp['wz'], -d[1])],
+                 'y': [(comp['y'], 1.0), (comp['wz'], d[0]), (comp['wx'], -d[2])],
+                 'z': [(comp['z'], 1.0), (comp['wx'], d[1]), (comp['wy'], -d[0])]}
+        js = {}
+        for a, ax in enumerate('xyz'):
+            if K[i, a] > 0 or Cd[i, a] > 0:
+                js[ax] = add_link(g, f'mount{i}_{ax}', kin_b[ax],
+                                  [(jn, mod) for jn, mod in kin_c[ax] if mod != 0.0],
+                                  K[i, a], Cd[i, a], f'q_mount{i}_{ax}')
+        mount_junctions.append(js)
+    _add_body_outputs(g, body, corners, G, dofs, _body_masses(g, dofs))
+    _add_corner_outputs(g, corners, p)
+    for i, js in enumerate(mount_junctions):
+        for ax in 'xyz':
+            terms = [('e', js[ax], 0, 1.0)] if ax in js else []
+            g.output_terms(f'f{ax}_{i}', terms, 'N')
+    for ax in 'xyz':
+        g.output_terms(f'component_v{ax}', [('f', f'I_component_{ax}', 0, 1.0)], 'm/s')
+    for a, ax in enumerate('xyz'):
+        g.output_terms(f'component_w{ax}', [('f', 'J_component', a, 1.0)], 'rad/s')
+    for ax in 'xyz':
+        g.output_terms(f'component_a{ax}', [('e', f'I_component_{ax}', 0, 1.0 / m)], 'm/s^2')
+    return g.state_space(input_order=_input_order(corners))
+
+
+# -- streaming stage ---------------------------------------------------------------------------
+class VehicleStage:
+    """Road profile blocks in, body motion (and state) blocks out, exactly (FOH) and streaming.
+
+    Parameters
+    ----------
+    params : dict
+        A ``vehicle_sim`` section (validated by :data:`VEHICLE_SIM_SCHEMA`).
+    dt : float
+        Time step of the road stream [s].
+
+    Notes
+    -----
+    Channels: :attr:`input_channels` (road elevations m, velocities m/s, FL FR RL RR),
+    :attr:`output_channels` (heave m, pitch/roll rad, rates m/s and rad/s, accelerations
+    m/s^2 and rad/s^2; ISO 8855: pitch nose-down positive, roll left-up positive),
+    :attr:`state_channels` (``t`` then the model's states). A quarter car uses the FL corner,
+    a half car FL and RL; the other corners' channels are ignored and the channels of the DOFs
+    a model lacks (pitch, roll) are zero. Blocks must follow each other without gaps (the
+    node checks); any split of the stream gives the same output (FOH recurrence state).
+    """
+
+    STATE_VERSION = 1
+    input_channels = ('t', 'z_fl', 'z_fr', 'z_rl', 'z_rr', 'zd_fl', 'zd_fr', 'zd_rl', 'zd_rr')
+    output_channels = ('t', 'heave', 'pitch', 'roll', 'heave_rate', 'pitch_rate', 'roll_rate',
+                       'heave_acc', 'pitch_acc', 'roll_acc')
+
+    def __init__(self, params: Dict, dt: float):
+        from .lti import FOHSimulator
+        self.params = validate_vehicle_params(params)
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ParameterError('dt', 'a positive finite time step in s', dt)
+        self.dt = dt
+        self.model = build_vehicle_model(self.params)
+        self._inputs = list(self.model.input_names)
+        self._sim = FOHSimulator(self.model, dt)
+        self._body_idx = [self.model.output_index(name) for name, _ in BODY_OUTPUTS]
+        self.state_channels = ('t',) + tuple(self.model.state_names)
+
+    def process(self, block):
+        """Body motion block for a road block (same time base)."""
+        return self.process_with_state(block)[0]
+
+    def process_with_state(self, block):
+        """``(body_motion_block, state_block)`` for a road block."""
+        from msg_tools.blocks import Block
+        U = block.columns(self._inputs)
+        Y, X = self._sim.step_block(U, return_states=True)
+        body = Block.from_columns(block.t, Y[:, self._body_idx], self.output_channels)
+        state = Block.from_columns(block.t, X, self.state_channels)
+        return body, state
+
+    def get_state(self) -> dict:
+        return {'version': self.STATE_VERSION, 'model': self.params['model'],
+                'states': list(self.model.state_names), 'simulator': self._sim.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        from msg_tools.errors import StateError
+        if not isinstance(state, dict) or state.get('version') != self.STATE_VERSION:
+            version = state.get('version') if isinstance(state, dict) else None
+            raise StateError(f'vehicle stage state version {version!r}, expected '
+                             f'{self.STATE_VERSION}')
+        if state.get('model') != self.params['model'] or \
+                list(state.get('states', ())) != list(self.model.state_names):
+            raise StateError(f'vehicle stage state is for model {state.get("model")!r} with '
+                             f'other states; this stage runs {self.params["model"]!r}')
+        self._sim.set_state(state['simulator'])

@@ -1,0 +1,108 @@
+"""Exact FOH simulation against scipy.signal.lsim, streaming invariance, modal fast path."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from msg_tools.errors import ParameterError, StateError
+from suspension_sim.lti import FOHSimulator, StateSpace, modal_form
+from suspension_sim.vehicle import build_vehicle_model
+
+DT = 1e-3
+
+
+def _road(n, seed=0):
+    rng = np.random.default_rng(seed)
+    z = np.cumsum(rng.normal(size=(n, 4)), axis=0) * 2e-4
+    zd = np.gradient(z, DT, axis=0)
+    return np.hstack([z, zd])
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+@pytest.fixture(scope='module')
+def car():
+    return build_vehicle_model({})
+
+
+@pytest.mark.parametrize('fast', [True, False])
+def test_equals_lsim(car, fast):
+    n = 3000
+    U = _road(n)
+    T = np.arange(n) * DT
+    x0 = np.linspace(-1e-3, 1e-3, car.n_states)
+    _, y_ref, x_ref = scipy.signal.lsim((car.A, car.B, car.C, car.D), U, T, X0=x0)
+    sim = FOHSimulator(car, DT, x0=x0, fast=fast)
+    assert sim.uses_modal_form is fast
+    Y, X = sim.step_block(U, return_states=True)
+    assert _rel(Y, y_ref) < 1e-9
+    assert _rel(X, x_ref) < 1e-9
+    # per output channel too (small channels must not hide behind large ones)
+    for j in range(Y.shape[1]):
+        if np.abs(y_ref[:, j]).max() > 0:
+            assert _rel(Y[:, j], y_ref[:, j]) < 1e-9
+
+
+@pytest.mark.parametrize('fast', [True, False])
+def test_any_block_split_gives_the_same_output(car, fast):
+    U = _road(1000, seed=3)
+    whole = FOHSimulator(car, DT, fast=fast).step_block(U)
+    sim = FOHSimulator(car, DT, fast=fast)
+    cuts = [0, 1, 2, 7, 300, 301, 999, 1000]
+    parts = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        parts.append(sim.step_block(U[a:b]))
+        state = json.loads(json.dumps(sim.get_state()))      # JSON round trip
+        sim = FOHSimulator(car, DT, fast=fast)
+        sim.set_state(state)
+    np.testing.assert_allclose(np.vstack(parts), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+    assert sim.step_block(np.empty((0, car.n_inputs))).shape == (0, car.n_outputs)
+
+
+def test_fast_and_general_paths_agree(car):
+    U = _road(2000, seed=5)
+    y_fast = FOHSimulator(car, DT).step_block(U)
+    y_gen = FOHSimulator(car, DT, fast=False).step_block(U)
+    assert _rel(y_fast, y_gen) < 1e-10
+
+
+def test_defective_matrix_falls_back_to_general_path():
+    """Double integrator (Jordan block): no modal form; still equals lsim and closed form."""
+    m = StateSpace([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    assert modal_form(FOHSimulator(m, 0.01, fast=False).discrete) is None
+    sim = FOHSimulator(m, 0.01)
+    assert not sim.uses_modal_form
+    t = np.arange(500) * 0.01
+    u = np.sin(3 * t)[:, None]
+    y = sim.step_block(u)[:, 0]
+    _, y_ref, _ = scipy.signal.lsim((m.A, m.B, m.C, m.D), u, t)
+    assert _rel(y, y_ref) < 1e-9
+    # unit ramp input u = t: y = t^3 / 6 exactly under FOH
+    y3 = FOHSimulator(m, 0.01).step_block(t[:, None])[:, 0]
+    np.testing.assert_allclose(y3, t ** 3 / 6, rtol=1e-10, atol=1e-15)
+
+
+def test_closed_form_first_order_step():
+    """x' = -a x + a u, u = 1 from t=0: x = 1 - exp(-a t)."""
+    a = 7.0
+    m = StateSpace([[-a]], [[a]], [[1.0]], [[0.0]])
+    t = np.arange(200) * 0.005
+    y = FOHSimulator(m, 0.005).step_block(np.ones((200, 1)))[:, 0]
+    np.testing.assert_allclose(y, 1 - np.exp(-a * t), rtol=0, atol=1e-14)
+
+
+def test_bad_input_and_state(car):
+    sim = FOHSimulator(car, DT)
+    with pytest.raises(ParameterError, match='u'):
+        sim.step_block(np.zeros((5, 3)))
+    with pytest.raises(ParameterError, match='dt'):
+        FOHSimulator(car, 0.0)
+    with pytest.raises(StateError, match='version'):
+        sim.set_state({'version': 99})
+    with pytest.raises(StateError, match='dt'):
+        sim.set_state({'version': 1, 'dt': 0.5, 'x': None, 'u_last': None})
