@@ -126,7 +126,7 @@ def _module_exists(target):
 @pytest.mark.parametrize('exe', sorted(NODES))
 def test_ros2_run_finds_and_starts_node(colcon_install, ros_env, exe, tmp_path):
     if not _module_exists(NODES[exe]):
-        pytest.skip(f'node module {NODES[exe]} does not exist yet')  # TODO(lead): fail once all land
+        pytest.fail(f'node module {NODES[exe]} does not exist')
     env = _ros2_run_env(colcon_install, ros_env)
     path = _ros2_run_lookup(colcon_install, exe, env)
     assert path == colcon_install / PKG / 'lib' / PKG / exe

@@ -64,7 +64,7 @@ def _ensure_localhost_discovery(env=os.environ) -> None:
 
 def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
                     stall_timeout: float = 30.0, record: bool = True,
-                    executor_kind: str = 'single') -> Dict:
+                    executor_kind: str = 'single', road_source=None) -> Dict:
     """Run the graph in this process; return the fatigue stage's summary (dict).
 
     Parameters
@@ -77,7 +77,9 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     stall_timeout : float
         Wall seconds without progress after which the run is declared stalled.
     executor_kind : {'events', 'single'}
-        ``rclpy.experimental.EventsExecutor`` (faster) or ``SingleThreadedExecutor``.
+        ``SingleThreadedExecutor`` (default) or ``rclpy.experimental.EventsExecutor``.
+    road_source : RoadProfileSource, optional
+        Injected source (tests: e.g. one that skips a block to prove gaps are detected).
     """
     from fatigue_node.nodes.fatigue import FatigueNode
     from suspension_sim.nodes.mount_force import MountForceNode
@@ -107,7 +109,8 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
         nodes.append(VehicleSimNode(context=ctx, parameter_overrides=parameter_overrides(
             params['vehicle_sim'])))
         road = RoadProfileNode(context=ctx,
-                               parameter_overrides=parameter_overrides(road_params))
+                               parameter_overrides=parameter_overrides(road_params),
+                               source=road_source)
         nodes.append(road)
         executor = _make_executor(executor_kind, ctx)
         for n in nodes:

@@ -1,0 +1,185 @@
+"""End to end: parameters, the one-process graph, recording, offline replay, multi-process.
+
+References: the live graph's numbers are reproduced by an independent path (offline replay
+reads the bag written by the recorder, decodes it with our CDR decoder and runs the stages
+without DDS); bags are read back with the independent ``rosbags`` reader; block-split
+invariance is checked against a whole-stream run.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from msg_tools.errors import ParameterError
+from suspension_fatigue import cli
+from suspension_fatigue.config import load_pipeline_params, params_from_tree
+from suspension_fatigue.pipeline import OfflinePipeline, road_blocks
+
+
+def _params(duration=2.0, **road):
+    sets = [f'road_profile.{k}={v}' for k, v in road.items()]
+    return load_pipeline_params(None, sets, duration=duration)
+
+
+# --------------------------------------------------------------------------- parameters
+def test_default_params_validate_and_agree():
+    p = load_pipeline_params()
+    assert p['road_profile']['wheelbase'] == pytest.approx(2.8)
+    assert p['road_profile']['track_width'] == pytest.approx(1.0)
+    for node in ('vehicle_sim', 'mount_force', 'fatigue'):
+        assert p[node]['dt'] == p.dt
+    assert p['fatigue']['speed_kmh'] == p['road_profile']['speed_kmh']
+
+
+def test_inconsistent_shared_quantities_are_errors():
+    with pytest.raises(ParameterError, match=r'vehicle_sim\.dt: expected the road time step'):
+        load_pipeline_params(None, ['vehicle_sim.dt=0.002'])
+    with pytest.raises(ParameterError, match=r'road_profile\.wheelbase: expected 2\.8 m'):
+        load_pipeline_params(None, ['road_profile.wheelbase=3.0'])
+    with pytest.raises(ParameterError, match='params file section'):
+        load_pipeline_params(None, ['bogus_node.x=1'])
+    with pytest.raises(ParameterError, match=r'mount_force\.location'):
+        load_pipeline_params(None, location='roof')
+
+
+def test_shared_section_sets_dt_everywhere():
+    tree = {'**': {'dt': 0.002}}
+    p = params_from_tree(tree)
+    assert p.dt == 0.002 and p['fatigue']['dt'] == 0.002 and p['mount_force']['dt'] == 0.002
+
+
+def test_params_yaml_round_trip(tmp_path):
+    p = _params(3.0)
+    f = tmp_path / 'p.yaml'
+    f.write_text(p.to_params_yaml())
+    q = load_pipeline_params(str(f))
+    assert q.sections == p.sections
+
+
+# --------------------------------------------------------------------------- offline chain
+def test_offline_pipeline_is_block_split_invariant():
+    whole = OfflinePipeline(_params(2.0, block_size=2000), 'road').run(
+        road_blocks(_params(2.0, block_size=2000))).summary
+    split = OfflinePipeline(_params(2.0, block_size=137), 'road').run(
+        road_blocks(_params(2.0, block_size=137))).summary
+    assert split['samples'] == whole['samples'] == 2000
+    for probe, d in whole['probes'].items():
+        assert split['probes'][probe]['damage'] == pytest.approx(d['damage'], rel=1e-9)
+
+
+def test_offline_gap_is_detected_and_flagged():
+    p = _params(2.0)
+    blocks = list(road_blocks(p))
+    del blocks[1]
+    s = OfflinePipeline(p, 'road').run(blocks).summary
+    assert s['gaps']['count'] == 1 and s['gap_flag']
+    assert s['gaps']['missing_samples'] == p['road_profile']['block_size']
+
+
+# --------------------------------------------------------------------------- live graph
+@pytest.fixture
+def one_run(ros_env, tmp_path_factory):
+    """One live one-process run (3 s), recorded."""
+    out = tmp_path_factory.mktemp('run') / 'bag'
+    rc = cli.main(['run', '--duration', '3', '--out', str(out), '--json', '--no-progress'])
+    assert rc == 0
+    return out
+
+
+def test_run_writes_bag_summary_and_replays_exactly(one_run, capsys):
+    out = one_run
+    doc = json.loads((out / 'summary.json').read_text())
+    live = doc['summary']
+    assert live['samples'] == 3000 and live['gaps']['count'] == 0
+    assert (out / 'metadata.yaml').exists() and list(out.glob('*.mcap'))
+    capsys.readouterr()
+    for start in ('body_motion', 'road', 'mount_forces'):
+        assert cli.main(['replay', str(out), '--from', start, '--json', '--no-progress']) == 0
+        rep = json.loads(capsys.readouterr().out)
+        assert rep['matches_live_run'] is True, start
+        for probe, d in live['probes'].items():
+            assert rep['summary']['probes'][probe]['damage'] == d['damage'], (start, probe)
+
+
+def test_bag_reads_with_independent_reader(one_run):
+    from rosbags.highlevel import AnyReader
+    with AnyReader([one_run]) as reader:
+        topics = {c.topic: c.msgcount for c in reader.connections}
+        assert topics['/road/profile'] == 6           # 3 s in blocks of 500 at 1 kHz
+        assert topics['/vehicle/body_motion'] == 6
+        assert topics['/mounts/forces'] == 6
+        assert topics['/fatigue/damage'] == 6
+        conns = [c for c in reader.connections if c.topic == '/mounts/forces']
+        ts = []
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            n = msg.layout.dim[0].size
+            ts.append(np.asarray(msg.data).reshape(n, -1)[:, 0])
+    t = np.concatenate(ts)
+    assert np.array_equal(np.rint(t / 0.001).astype(int), np.arange(3000))
+
+
+def test_replay_reanalyses_another_location(one_run, capsys):
+    assert cli.main(['replay', str(one_run), '--location', 'corner', '--json',
+                     '--no-progress']) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert 'matches_live_run' not in rep
+    assert rep['parameters']['mount_force']['location'] == 'corner'
+    assert rep['summary']['samples'] == 3000
+
+
+def test_report_writes_pngs(one_run, tmp_path, capsys):
+    assert cli.main(['report', str(one_run), '--out', str(tmp_path / 'plots')]) == 0
+    names = {p.name for p in (tmp_path / 'plots').glob('*.png')}
+    assert {'road.png', 'body_motion.png', 'mount_forces.png', 'stress_worst_probe.png',
+            'damage.png', 'rainflow_matrix.png'} <= names
+
+
+def test_runs_as_fast_as_possible_lose_no_block(ros_env):
+    from suspension_fatigue.nodes.graph import run_one_process
+    for i in range(10):
+        p = _params(1.0, block_size=100, max_blocks_in_flight=4, seed=i + 1)
+        s = run_one_process(p, None, record=False)
+        assert s['samples'] == 1000 and s['gaps']['count'] == 0, i
+        assert s['stream']['blocks_published'] == 10
+
+
+def test_live_gap_injected_is_detected_and_reported(ros_env):
+    from suspension_fatigue.nodes.graph import run_one_process
+    from suspension_sim.road import RoadProfileSource
+
+    class Skipping(RoadProfileSource):
+        """Drops its third block (as a lost message would)."""
+
+        def __init__(self, params):
+            super().__init__(params)
+            self._count = 0
+
+        def next_block(self, n=None):
+            self._count += 1
+            if self._count == 3:
+                super().next_block(n)
+            return super().next_block(n)
+
+    p = _params(2.0)
+    s = run_one_process(p, None, record=False, road_source=Skipping(p['road_profile']))
+    assert s['gaps']['count'] == 1 and s['gap_flag']
+    assert s['gaps']['missing_samples'] == 500
+    assert s['samples'] == 1500
+
+
+def test_multi_process_graph_gives_the_one_process_numbers(ros_env, tmp_path):
+    """Every node in its own process over loopback DDS: the same damage as one process."""
+    from suspension_fatigue.nodes.graph import run_multi_process, run_one_process
+    p = _params(2.0)
+    multi = run_multi_process(p, None, record=False, log_dir=tmp_path)
+    single = run_one_process(p, None, record=False)
+    assert multi['t_last'] == pytest.approx(1.999)
+    assert single['residue'] == 'half'
+    for probe, d in single['probes'].items():
+        # provisional = closed + residue as half cycles = the ASTM end-of-stream result
+        assert multi['final_damage'][f'{probe}_damage_provisional'] == \
+            pytest.approx(d['damage'], rel=1e-12, abs=0), probe
