@@ -24,7 +24,7 @@ from typing import Any, Dict, Mapping, Optional, Sequence
 import numpy as np
 
 from msg_tools.blocks import Block
-from msg_tools.errors import ParameterError
+from msg_tools.errors import BlockError, ParameterError, StateError
 
 from .component import (ComponentParams, body_input_matrix, component_model,
                         component_params_from_dict, damping_matrix, mass_matrix, point_matrix,
@@ -276,3 +276,51 @@ def _main(argv=None) -> int:
 
 if __name__ == '__main__':  # pragma: no cover
     raise SystemExit(_main())
+
+
+class CoupledStage:
+    """Road block -> mount forces with the fully coupled vehicle + component model.
+
+    The component's reaction on the body is included (the vehicle bond graph with the
+    component attached, :func:`coupled_model`); one simulation per configuration, so the
+    body motion cannot be reused across locations. Output channels and the static preload
+    match :class:`suspension_sim.mounts_stage.MountForceStage`, so the fatigue stage consumes
+    either.
+
+    Parameters
+    ----------
+    vehicle_params, mount_params : mapping
+        Validated ``vehicle_sim`` and ``mount_force`` sections.
+    dt : float
+        Sample step [s] of the road stream.
+    """
+
+    STATE_VERSION = 1
+
+    def __init__(self, vehicle_params: Mapping[str, Any], mount_params: Mapping[str, Any],
+                 dt: float):
+        from .component import mount_force_channels, static_mount_forces
+        self.component = component_params_from_dict(mount_params, vehicle_params)
+        model = coupled_model(vehicle_params, self.component)
+        self.output_channels = mount_force_channels(self.component.mount_names)
+        self.model = model.select_outputs(list(self.output_channels[1:]))
+        self.input_channels = ('t',) + tuple(model.input_names)
+        self.dt = float(dt)
+        self.simulator = FOHSimulator(self.model, self.dt)
+        self.static_forces = static_mount_forces(self.component).reshape(-1)
+
+    def process(self, block: Block) -> Block:
+        """Mount forces [N] (with the static preload) for one road block."""
+        if tuple(block.channels) != self.input_channels:
+            raise BlockError('channels', ','.join(self.input_channels), ','.join(block.channels))
+        forces = self.simulator.step_block(block.values) + self.static_forces
+        return Block.from_columns(block.t, forces, self.output_channels)
+
+    def get_state(self) -> dict:
+        return {'version': self.STATE_VERSION, 'kind': 'CoupledStage',
+                'simulator': self.simulator.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        if not isinstance(state, dict) or state.get('kind') != 'CoupledStage':
+            raise StateError('not a CoupledStage state')
+        self.simulator.set_state(state['simulator'])

@@ -27,5 +27,17 @@ def test_no_subcommand_prints_help_and_fails(capsys):
     assert 'usage' in capsys.readouterr().err
 
 
-def test_demo_runs(capsys, tmp_path):
-    assert cli.main(['demo', '--out', str(tmp_path / 'demo')]) == 0
+def test_demo_runs(capsys, tmp_path, ros_env):
+    out = tmp_path / 'demo'
+    assert cli.main(['demo', '--out', str(out), '--duration', '2', '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert '| corner |' in text and '| center |' in text
+    assert 'reproduced exactly by offline replay: True' in text
+    assert (out / 'plots' / 'life_per_location.png').exists()
+    assert (out / 'bag_corner' / 'metadata.yaml').exists()
+
+
+def test_user_error_is_one_line(capsys):
+    assert cli.main(['run', '--duration', '-1']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('suspension-fatigue run: error: parameter')
