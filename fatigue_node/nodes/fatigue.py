@@ -47,6 +47,8 @@ logged (throttled), counted and reported on /diagnostics; the node keeps running
 """
 from __future__ import annotations
 
+import sys
+
 import json
 import os
 from pathlib import Path
@@ -55,7 +57,6 @@ from typing import Any, Mapping, Optional
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -290,18 +291,10 @@ class FatigueNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FatigueNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the ``fatigue`` node (``ros2 run suspension_fatigue fatigue``); returns the exit code."""
+    from msg_tools.nodes.main import run_node
+    return run_node(FatigueNode, 'fatigue', args)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

@@ -35,6 +35,8 @@ topics : str[]
 """
 from __future__ import annotations
 
+import sys
+
 import datetime
 import importlib
 from pathlib import Path
@@ -42,7 +44,6 @@ from typing import Callable, Dict, List, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -264,18 +265,10 @@ class Recorder(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Recorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the ``recorder`` node (``ros2 run suspension_fatigue recorder``); returns the exit code."""
+    from msg_tools.nodes.main import run_node
+    return run_node(Recorder, 'recorder', args)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

@@ -33,12 +33,14 @@ reliable subscribers' acknowledgements and exits.
 """
 from __future__ import annotations
 
+import sys
+
 import time
 from typing import Dict, Optional
 
 import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -236,22 +238,17 @@ class Replay(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Replay()
-        executor = SingleThreadedExecutor()
+    """Run the ``replay`` node until the bag has been played; returns the exit code."""
+    from msg_tools.nodes.main import run_node
+
+    def play(node):
+        executor = SingleThreadedExecutor(context=node.context)
         executor.add_node(node)
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok(context=node.context) and not node.finished:
             executor.spin_once(timeout_sec=0.1)
         node.wait_for_acks()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(Replay, 'replay', args, spin=play)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

@@ -50,7 +50,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -216,22 +215,10 @@ class MountForceNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MountForceNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SuspensionFatigueError as exc:
-        # A bad parameter: one line, no traceback, non-zero exit.
-        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the ``mount_force`` node (``ros2 run suspension_fatigue mount_force``); returns the exit code."""
+    from msg_tools.nodes.main import run_node
+    return run_node(MountForceNode, 'mount_force', args)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

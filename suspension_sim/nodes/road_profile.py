@@ -42,13 +42,14 @@ node, so the next block goes out at once; a timer covers the real-time schedule.
 """
 from __future__ import annotations
 
+import sys
+
 import time
 from typing import Optional
 
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -223,18 +224,10 @@ def _time_msg(t: float) -> Time:
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RoadProfileNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the ``road_profile`` node (``ros2 run suspension_fatigue road_profile``); returns the exit code."""
+    from msg_tools.nodes.main import run_node
+    return run_node(RoadProfileNode, 'road_profile', args)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

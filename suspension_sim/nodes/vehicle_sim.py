@@ -32,13 +32,14 @@ interpolates over the gap, which the diagnostics make visible).
 """
 from __future__ import annotations
 
+import sys
+
 import math
 from typing import Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -200,18 +201,10 @@ class VehicleSimNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = VehicleSimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the ``vehicle_sim`` node (``ros2 run suspension_fatigue vehicle_sim``); returns the exit code."""
+    from msg_tools.nodes.main import run_node
+    return run_node(VehicleSimNode, 'vehicle_sim', args)
 
 
 if __name__ == '__main__':  # pragma: no cover
-    main()
+    sys.exit(main())

@@ -1,0 +1,40 @@
+"""The ``main(args=None)`` of every node: init, spin, one-line errors, clean shutdown.
+
+A bad parameter (our schema's ``ParameterError``, rclpy's range/type checks) or a bad input
+file ends the process with one readable line on stderr and exit code 2, not a traceback;
+Ctrl-C and an external shutdown end it cleanly with 0.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable, Optional
+
+import rclpy
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException
+
+from msg_tools.errors import SuspensionFatigueError
+
+USER_ERRORS = (SuspensionFatigueError, InvalidParameterValueException,
+               InvalidParameterTypeException, ParameterException)
+
+
+def run_node(factory: Callable[[], object], name: str, args=None,
+             spin: Optional[Callable[[object], None]] = None) -> int:
+    """Create the node with ``factory()`` and spin it (or call ``spin(node)``); exit code."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        (spin or rclpy.spin)(node)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except USER_ERRORS as exc:
+        print(f'{name}: error: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
