@@ -75,9 +75,10 @@ def test_records_pipeline_blocks_and_acks_damage(ros_context, graph, tmp_path, s
     clock = src.create_publisher(Clock, '/clock', QoSProfile(
         depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
     acks = []
-    src.create_subscription(KeyValue, 'pipeline/ack', lambda m: acks.append(m), 64)
+    ack_sub = src.create_subscription(KeyValue, 'pipeline/ack', lambda m: acks.append(m), 64)
     spin(executor, lambda: road.get_subscription_count() > 0 and
-         damage.get_subscription_count() > 0 and clock.get_subscription_count() > 0, 10.0)
+         damage.get_subscription_count() > 0 and clock.get_subscription_count() > 0 and
+         ack_sub.get_publisher_count() > 0, 10.0)
     sent = []
     for i in range(12):
         msg = _block(i, channels=('t', 'z'))
