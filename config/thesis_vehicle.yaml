@@ -38,6 +38,7 @@ vehicle_sim:
     seat_x: 0.0
     seat_y: 0.0
     dt: 0.001                  # s, must equal road_profile.dt (blocks with another step are dropped)
+    viewer_max_rate_hz: 30.0   # Odometry at most 30 per wall second (viewers only)
     odometry_decimation: 10    # nav_msgs/Odometry every 10th sample (100 Hz at dt 0.001)
 
 mount_force:
@@ -67,6 +68,7 @@ mount_force:
     gravity: 9.80665           # m/s^2, static preload of the mounts (0 = dynamic only)
     dt: 0.001                  # s, step of /vehicle/body_motion
     vehicle_params_file: ''    # node only: where the vehicle_sim section is (ros2 run)
+    viewer_max_rate_hz: 30.0   # WrenchStamped at most 30 per wall second per mount
     wrench_decimation: 50      # WrenchStamped every 50 samples (20 Hz at dt = 1 ms)
 
 fatigue:

@@ -134,6 +134,8 @@ MOUNT_FORCE_SCHEMA = ParamSchema(NODE, (
     Param('vehicle_params_file', '', 'node only: params file whose vehicle_sim section gives '
           'the corner geometry (front axle) for the body outline; empty: the vehicle_sim '
           'defaults (one-process runs and replay pass the section directly)'),
+    Param('viewer_max_rate_hz', 30.0, 'node: most WrenchStamped messages per mount per wall '
+          'second (viewers; 0 = no cap)', 'Hz', min=0.0, max=1e4),
     Param('wrench_decimation', 50, 'publish a WrenchStamped per mount every this many samples',
           '', min=1, max=1000000),
 ))

@@ -93,6 +93,8 @@ VEHICLE_SIM_SCHEMA = ParamSchema(_N, (
     Param('seat_y', 0.0, 'seat y left of the body CG', 'm', -5.0, 5.0),
     Param('dt', 0.001, 'time step of the road stream (blocks with another step are rejected)',
           's', 0.0, 1.0, True),
+    Param('viewer_max_rate_hz', 30.0, 'node: most Odometry messages per wall second (viewers; '
+          '0 = no cap)', 'Hz', min=0.0, max=1e4),
     Param('odometry_decimation', 10, 'publish nav_msgs/Odometry every N-th sample', '', 1,
           1e9),
 ))

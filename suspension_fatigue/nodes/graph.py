@@ -90,6 +90,8 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     road_params = dict(params['road_profile'])
     consumers = ['fatigue'] + (['recorder'] if record else [])
     road_params['flow_consumers'] = tuple(consumers)
+    # Stream only once vehicle_sim (and the recorder) subscribe: nothing recorded is missed.
+    road_params['min_subscribers'] = max(road_params['min_subscribers'], 2 if record else 1)
     ctx = Context()
     rclpy.init(context=ctx, args=[])
     nodes = []

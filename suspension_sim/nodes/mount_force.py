@@ -54,6 +54,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from msg_tools.decimate import ViewerDecimator
 from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
 from msg_tools.errors import SuspensionFatigueError
 from msg_tools.nodes.ros_params import declare_schema
@@ -104,6 +105,8 @@ class MountForceNode(Node):
         self.dt = self.stage.dt
         self.mounts = self.stage.component.mount_names
         self.decimation = self.params['wrench_decimation']
+        # Wrenches are for viewers: capped in wall-clock rate (msg_tools.decimate).
+        self._viewer = ViewerDecimator(self.decimation, self.params['viewer_max_rate_hz'])
         self.continuity = StreamContinuity(self.dt)
         self.blocks = 0
         self.samples = 0
@@ -167,9 +170,7 @@ class MountForceNode(Node):
         self._update_status()
 
     def _publish_wrenches(self, out) -> None:
-        k = sample_index(out.t, self.dt)
-        rows = np.nonzero(k % self.decimation == 0)[0]
-        for r in rows:
+        for r in self._viewer.rows(sample_index(out.t, self.dt)):
             t = float(out.t[r])
             sec = int(np.floor(t))
             nanosec = min(int(round((t - sec) * 1e9)), 999_999_999)

@@ -44,6 +44,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from msg_tools.decimate import ViewerDecimator
 from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
 from msg_tools.errors import SuspensionFatigueError
 from msg_tools.nodes.ros_params import declare_schema
@@ -90,6 +91,8 @@ class VehicleSimNode(Node):
         self.dt = self.params['dt']
         self.stage = stage if stage is not None else VehicleStage(self.params, self.dt)
         self.decimation = self.params['odometry_decimation']
+        # Odometry is for viewers: capped in wall-clock rate (msg_tools.decimate).
+        self._viewer = ViewerDecimator(self.decimation, self.params['viewer_max_rate_hz'])
         self.continuity = StreamContinuity(self.dt)
         self.blocks = 0
         self.samples = 0
@@ -150,9 +153,7 @@ class VehicleSimNode(Node):
         self._update_status()
 
     def _publish_odometry(self, body) -> None:
-        k = sample_index(body.t, self.dt)
-        rows = (k % self.decimation == 0).nonzero()[0]
-        for i in rows:
+        for i in self._viewer.rows(sample_index(body.t, self.dt)):
             t, heave, pitch, roll, vz, wy, wx = (float(body.samples[i, j]) for j in
                                                  (0, 1, 2, 3, 4, 5, 6))
             msg = Odometry()
