@@ -29,13 +29,16 @@ import numpy as np
 
 from msg_tools.errors import BlockError, ParameterError, StateError
 
-from .rainflow import RESIDUE_RULES, StreamingRainflow, empty_cycles
+from .rainflow import (RESIDUE_RULES, StreamingRainflow, _process_many,
+                       _provisional_half_many, empty_cycles)
 from .sn import SNCurve
 
 __all__ = ['MinerDamage', 'RainflowMatrix', 'life_from_damage']
 
 _STATE_KIND = 'fatigue_node.miner.MinerDamage'
 _STATE_VERSION = 1
+#: Closed cycles buffered before they are binned into the rainflow matrices.
+_MAX_PENDING_CYCLES = 1 << 20
 
 
 def life_from_damage(damage: float, duration_s: float, speed_kmh: float = 0.0) -> dict:
@@ -60,6 +63,22 @@ def life_from_damage(damage: float, duration_s: float, speed_kmh: float = 0.0) -
     return {'life_repetitions': reps, 'life_hours': hours, 'life_km': km}
 
 
+def _bin_cycles(cycles: np.ndarray, range_bin_width, mean_bin_width, key=None):
+    """Bin indices ``floor(range / w_r)``, ``floor(mean / w_m)`` (with an optional leading
+    integer key, e.g. the matrix) and the summed counts of each distinct bin."""
+    i = np.floor(cycles[:, 0] / range_bin_width).astype(np.int64)
+    j = np.floor(cycles[:, 1] / mean_bin_width).astype(np.int64)
+    cols = [i, j] if key is None else [key, i, j]
+    keys, inv = np.unique(np.column_stack(cols), axis=0, return_inverse=True)
+    sums = np.bincount(inv.reshape(-1), weights=cycles[:, 2], minlength=len(keys))
+    return keys.tolist(), sums.tolist()
+
+
+def _add_binned(counts: dict, keys, sums) -> None:
+    for (a, b), s in zip(keys, sums):
+        counts[(a, b)] = counts.get((a, b), 0.0) + s
+
+
 class RainflowMatrix:
     """Sparse rainflow matrix: cycle counts in ``(range, mean)`` bins of fixed widths.
 
@@ -73,17 +92,33 @@ class RainflowMatrix:
                                  (range_bin_width, mean_bin_width))
         self.range_bin_width = float(range_bin_width)
         self.mean_bin_width = float(mean_bin_width)
-        self.counts: Dict[tuple, float] = {}
+        self._counts: Dict[tuple, float] = {}
+        self._pending: List[np.ndarray] = []     # cycles added but not binned yet
+
+    @property
+    def counts(self) -> Dict[tuple, float]:
+        """``{(i, j): cycles}`` of the non-empty bins (binning any pending cycles first)."""
+        if self._pending:
+            self._bin()
+        return self._counts
+
+    @counts.setter
+    def counts(self, value: Dict[tuple, float]) -> None:
+        self._pending = []
+        self._counts = value
 
     def add(self, cycles: np.ndarray) -> None:
+        """Add cycles ``(c, >=3)`` (range, mean, count). Binning is deferred until the counts
+        are read, so adding is cheap; the counts (sums of 1 and 0.5) are exact either way."""
         if cycles.shape[0] == 0:
             return
-        i = np.floor(cycles[:, 0] / self.range_bin_width).astype(np.int64)
-        j = np.floor(cycles[:, 1] / self.mean_bin_width).astype(np.int64)
-        keys, inv = np.unique(np.column_stack([i, j]), axis=0, return_inverse=True)
-        sums = np.bincount(inv.reshape(-1), weights=cycles[:, 2], minlength=len(keys))
-        for (a, b), s in zip(keys.tolist(), sums.tolist()):
-            self.counts[(a, b)] = self.counts.get((a, b), 0.0) + s
+        self._pending.append(np.array(cycles[:, :3], dtype=float))
+
+    def _bin(self) -> None:
+        cycles = np.vstack(self._pending) if len(self._pending) > 1 else self._pending[0]
+        self._pending = []
+        _add_binned(self._counts, *_bin_cycles(cycles, self.range_bin_width,
+                                               self.mean_bin_width))
 
     def copy(self) -> 'RainflowMatrix':
         m = RainflowMatrix(self.range_bin_width, self.mean_bin_width)
@@ -146,10 +181,14 @@ class MinerDamage:
         self.closed_half = np.zeros(P)              # damage of closed half cycles [-]
         self.full_cycles = np.zeros(P)
         self.half_cycles = np.zeros(P)
-        self.matrices_full = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
-                              for _ in range(P)]
-        self.matrices_half = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
-                              for _ in range(P)]
+        self._matrices_full = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
+                               for _ in range(P)]
+        self._matrices_half = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
+                               for _ in range(P)]
+        # Closed cycles not binned into the matrices yet: (key = 2 p + is_half, (c, 3) range,
+        # mean, count) per block; binned all probes at once when a matrix is read.
+        self._pending: list = []
+        self._pending_rows = 0
         self.final: Optional[np.ndarray] = None     # damage after finish()
         self.residue_rule: Optional[str] = None
 
@@ -166,20 +205,55 @@ class MinerDamage:
         """Damage of the cycles closed so far (full and ASTM half cycles) [-]."""
         return self.closed_full + self.closed_half
 
-    def _account(self, p: int, cycles: np.ndarray) -> None:
+    @property
+    def matrices_full(self) -> List[RainflowMatrix]:
+        """Rainflow matrices of the closed full cycles, one per probe."""
+        self._flush_matrices()
+        return self._matrices_full
+
+    @property
+    def matrices_half(self) -> List[RainflowMatrix]:
+        """Rainflow matrices of the closed half cycles (ASTM start rule), one per probe."""
+        self._flush_matrices()
+        return self._matrices_half
+
+    def _flush_matrices(self) -> None:
+        """Bin the pending closed cycles of every probe in one pass."""
+        if not self._pending:
+            return
+        keys = np.concatenate([k for k, _ in self._pending])
+        cycles = np.vstack([c for _, c in self._pending])
+        self._pending = []
+        self._pending_rows = 0
+        mats = [m for pair in zip(self._matrices_full, self._matrices_half) for m in pair]
+        wr = np.array([m.range_bin_width for m in mats])
+        wm = np.array([m.mean_bin_width for m in mats])
+        cells, sums = _bin_cycles(cycles, wr[keys], wm[keys], keys)
+        for (k, a, b), s in zip(cells, sums):
+            counts = mats[k]._counts
+            counts[(a, b)] = counts.get((a, b), 0.0) + s
+
+    def _account_many(self, cycles: np.ndarray, owner: np.ndarray) -> None:
+        """Damage, cycle counts and matrix cells of closed cycles ``(c, >=3)`` of the probes
+        ``owner (c,)``: one S-N evaluation for all probes."""
         if cycles.shape[0] == 0:
             return
-        full = cycles[:, 2] == 1.0
+        P2 = 2 * self.n_probes
+        key = 2 * np.asarray(owner, dtype=np.int64) + (cycles[:, 2] != 1.0)
         d = self.sn.cycle_damage(cycles)
-        nf = int(np.count_nonzero(full))
-        if nf:
-            self.closed_full[p] += float(np.sum(d[full]))
-            self.matrices_full[p].add(cycles[full])
-            self.full_cycles[p] += nf
-        if nf < cycles.shape[0]:
-            self.closed_half[p] += float(np.sum(d[~full]))
-            self.matrices_half[p].add(cycles[~full])
-            self.half_cycles[p] += cycles.shape[0] - nf
+        dsum = np.bincount(key, weights=d, minlength=P2)
+        n = np.bincount(key, minlength=P2)
+        self.closed_full += dsum[0::2]
+        self.closed_half += dsum[1::2]
+        self.full_cycles += n[0::2]
+        self.half_cycles += n[1::2]
+        self._pending.append((key, np.array(cycles[:, :3], dtype=float)))
+        self._pending_rows += cycles.shape[0]
+        if self._pending_rows > _MAX_PENDING_CYCLES:
+            self._flush_matrices()
+
+    def _account(self, p: int, cycles: np.ndarray) -> None:
+        self._account_many(cycles, np.full(cycles.shape[0], p, dtype=np.int64))
 
     def process(self, stress) -> np.ndarray:
         """Count the cycles of the next samples; return the closed damage per probe.
@@ -199,8 +273,14 @@ class MinerDamage:
             row, col = np.argwhere(~np.isfinite(s))[0]
             raise BlockError('stress', 'finite values',
                              f'{s[row, col]} at probe {self.probe_names[col]!r}, sample {row}')
-        for p, rf in enumerate(self.counters):
-            self._account(p, rf.process(s[:, p]))
+        return self._process_checked(s)
+
+    def _process_checked(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`process` for a finite ``(n, P)`` float array (checked by the caller)."""
+        if self.final is not None:
+            raise StateError('MinerDamage.process: the stream has been finished')
+        if s.shape[0]:
+            self._account_many(*_process_many(self.counters, s))
         return self.closed
 
     def residue_cycles(self, p: int, residue: str = 'half') -> np.ndarray:
@@ -214,6 +294,10 @@ class MinerDamage:
         half cycles (``'half'``), or one repetition of the history (``'repeat'``)."""
         if self.final is not None:
             return self.final.copy()
+        if residue == 'half':
+            cycles, owner = _provisional_half_many(self.counters)
+            return self.closed + np.bincount(owner, weights=self.sn.cycle_damage(cycles),
+                                             minlength=self.n_probes)
         out = self.closed_full.copy() if residue == 'repeat' else self.closed
         for p in range(self.n_probes):
             out[p] += self.sn.damage(self.residue_cycles(p, residue))
@@ -270,13 +354,15 @@ class MinerDamage:
                              + ' differ from ' + ','.join(self.probe_names))
         for rf, s in zip(self.counters, state['counters']):
             rf.set_state(s)
+        self._pending = []
+        self._pending_rows = 0
         self.closed_full = np.asarray(state['closed_full'], dtype=float)
         self.closed_half = np.asarray(state['closed_half'], dtype=float)
         self.full_cycles = np.asarray(state['full_cycles'], dtype=float)
         self.half_cycles = np.asarray(state['half_cycles'], dtype=float)
-        for m, s in zip(self.matrices_full, state['matrices_full']):
+        for m, s in zip(self._matrices_full, state['matrices_full']):
             m.set_state(s)
-        for m, s in zip(self.matrices_half, state['matrices_half']):
+        for m, s in zip(self._matrices_half, state['matrices_half']):
             m.set_state(s)
         self.final = None if state['final'] is None else np.asarray(state['final'], float)
         self.residue_rule = state['residue_rule']

@@ -22,6 +22,7 @@ from .miner import MinerDamage, life_from_damage
 from .rainflow import RESIDUE_RULES
 from .sn import MEAN_STRESS_METHODS, SN_EXTENSIONS, SNCurve
 from .spectral import StreamingWelch, dirlik_damage, narrow_band_damage
+from .stress import StressModel
 
 __all__ = ['FATIGUE_SCHEMA', 'FatigueStage', 'LIFE_CAP_H', 'damage_channels']
 
@@ -185,8 +186,12 @@ class FatigueStage:
             raise BlockError('data[t]', f'samples after t={(nxt - 1) * self.dt:.9g} s '
                                         '(already processed)',
                              f'a block starting at t={t[0]:.9g} s (overlap)')
-        stress = self.stress_model.equivalent(block.values, self.params['equivalent_stress'],
-                                              self.params['stress_component'])
+        method, component = self.params['equivalent_stress'], self.params['stress_component']
+        if isinstance(self.stress_model, StressModel):
+            # The forces were checked just above (finite, F channels): skip the re-check.
+            stress = self.stress_model._equivalent(block.values, method, component)
+        else:
+            stress = self.stress_model.equivalent(block.values, method, component)
         if not np.isfinite(stress).all():
             raise BlockError('stress', 'finite equivalent stress', 'NaN or inf')
         return stress
@@ -209,7 +214,7 @@ class FatigueStage:
         if self.first_t is None:
             self.first_t = float(forces_block.t[0])
         self.last_t = float(forces_block.t[-1])
-        closed = self.miner.process(stress)
+        closed = self.miner._process_checked(stress)      # finite (n, P): checked above
         if self.welch is not None:
             self.welch.process(stress)
         prov = self.miner.provisional('half')

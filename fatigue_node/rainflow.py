@@ -33,6 +33,7 @@ Downing, S. D. and Socie, D. F. (1982), Simple rainflow counting algorithms, Int
 """
 from __future__ import annotations
 
+from itertools import chain
 from typing import List, Optional, Sequence
 
 import numpy as np
@@ -140,6 +141,285 @@ def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0
     return si, sv, (np.vstack(found) if found else None)
 
 
+def _remove_local_cycles_grouped(si: np.ndarray, sv: np.ndarray, grp: np.ndarray,
+                                 min_fraction: float = 0.05):
+    """:func:`_remove_local_cycles` on several reversal sequences at once.
+
+    ``grp`` (sorted, non-decreasing) tells which sequence each point belongs to; a pair is
+    removed only when its four points ``r[j-1] .. r[j+2]`` lie in the same sequence, so every
+    sequence is reduced exactly as it would be alone. Passes repeat while they remove at least
+    ``min_fraction`` of the points left.
+
+    Returns
+    -------
+    alive : ndarray of int
+        Positions (into the input arrays) of the points left, increasing.
+    cycles : ndarray, shape (c, 5)
+        The full cycles removed.
+    cycle_grp : ndarray of int, shape (c,)
+        Their sequence.
+    """
+    pos = np.arange(sv.size)
+    found, found_g = [], []
+    while sv.size >= 4:
+        R = np.abs(sv[1:] - sv[:-1])
+        Z, Y, X = R[:-2], R[1:-1], R[2:]
+        a, b, c = sv[1:-2], sv[2:-1], sv[3:]
+        hit = (Z > Y) & (Y <= X) & (grp[:-3] == grp[3:]) & \
+            np.where(a > b, c >= a, c <= a)
+        hit = np.flatnonzero(hit) + 1              # j of pair (j, j+1)
+        if hit.size == 0:
+            break
+        x1, x2 = sv[hit], sv[hit + 1]
+        cyc = np.empty((hit.size, 5))
+        cyc[:, 0] = np.abs(x1 - x2)
+        cyc[:, 1] = 0.5 * (x1 + x2)
+        cyc[:, 2] = 1.0
+        cyc[:, 3] = si[hit]
+        cyc[:, 4] = si[hit + 1]
+        found.append(cyc)
+        found_g.append(grp[hit])
+        keep = np.ones(sv.size, dtype=bool)
+        keep[hit] = False
+        keep[hit + 1] = False
+        sv, si, grp, pos = sv[keep], si[keep], grp[keep], pos[keep]
+        if hit.size * 2 < min_fraction * sv.size:
+            break
+    if not found:
+        return pos, None, None
+    if len(found) == 1:
+        return pos, found[0], found_g[0]
+    return pos, np.vstack(found), np.concatenate(found_g)
+
+
+def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray):
+    """Step 1 (reversals) for ``P`` signals at once.
+
+    Parameters
+    ----------
+    x : ndarray, shape (m, P)
+        Next samples (the stream has already seen ``k0 >= 2`` samples).
+    x_last, d_last : ndarray, shape (P,)
+        Pending point (last distinct value) and the slope before it, per signal.
+
+    Returns
+    -------
+    row, idx, val : ndarray, shape (r,)
+        Signal, sample index and value of each new confirmed reversal (sorted by signal, then
+        index).
+    x_new, d_new : ndarray, shape (P,)
+        The updated pending point and slope.
+    """
+    m, P = x.shape
+    L = m + 1
+    c = np.empty((P, L))
+    c[:, 0] = x_last
+    c[:, 1:] = x.T
+    flat = c.reshape(-1)
+    same = flat[1:] == flat[:-1]
+    same[L - 1::L] = False                     # the first point of each row is kept
+    if not same.any():
+        # No plateau: every sample is a distinct value.
+        d = c[:, 1:] - c[:, :-1]
+        dp = np.empty_like(d)
+        dp[:, 0] = d_last
+        dp[:, 1:] = d[:, :-1]
+        row, col = np.nonzero(dp * d < 0.0)
+        return row, col + (k0 - 1), c[row, col], c[:, -1].copy(), d[:, -1].copy()
+    keep = np.empty(P * L, dtype=bool)
+    keep[0] = True
+    np.logical_not(same, out=keep[1:])
+    pos = np.flatnonzero(keep)
+    prow = pos // L
+    pcol = pos - prow * L
+    cv = flat[pos]
+    if pos.size == P:                          # nothing but plateaus: no new slope
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, np.zeros(0), c[:, -1].copy(), np.array(d_last, dtype=float)
+    d = cv[1:] - cv[:-1]
+    valid = prow[1:] == prow[:-1]              # d[q] joins two points of the same row
+    first = np.empty(valid.size, dtype=bool)   # point q is the first of its row
+    first[0] = True
+    first[1:] = ~valid[:-1]
+    dp = np.empty_like(d)
+    dp[0] = 0.0
+    dp[1:] = d[:-1]
+    dp = np.where(first, d_last[prow[:-1]], dp)
+    q = np.flatnonzero(valid & (dp * d < 0.0))
+    d_new = np.array(d_last, dtype=float)
+    qv = np.flatnonzero(valid)
+    if qv.size:
+        rv = prow[qv]
+        last = qv[np.append(rv[1:] != rv[:-1], True)]
+        d_new[prow[last]] = d[last]
+    return prow[q], pcol[q + 1] + (k0 - 2), cv[q], c[:, -1].copy(), d_new
+
+
+def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray):
+    """Feed the columns of ``x`` (shape (m, P), finite) to ``P`` counters that have all seen the
+    same number of samples; return the closed cycles ``(c, 5)`` and their counter ``(c,)``.
+
+    The reversals of every signal are found at once (:func:`_reversals_2d`), the local cycles of
+    every residue + new reversals sequence are removed at once
+    (:func:`_remove_local_cycles_grouped`), and the three-point stack (plain Python) only sees
+    the few points left. The residue's prefix that the pre-pass left untouched is already a
+    valid stack (its ranges decrease strictly, it re-stacks without emitting anything), so it
+    stays in place and only the points after it are pushed.
+    """
+    P = len(counters)
+    m = x.shape[0]
+    k0 = counters[0].n
+    for rf in counters:
+        rf.n = k0 + m
+    start = 0
+    if k0 < 2:
+        # The first sample is a reversal; the second sets the first slope (maybe 0).
+        for p, rf in enumerate(counters):
+            j = 0
+            if k0 == 0:
+                rf._pi.append(0)
+                rf._pv.append(float(x[0, p]))
+                rf._x = float(x[0, p])
+                j = 1
+            if k0 + j == 1 and j < m:
+                v = float(x[j, p])
+                rf._d_last = v - rf._x
+                rf._x = v
+        start = min(2 - k0, m)
+        k0 += start
+        if start >= m:
+            return empty_cycles(), np.zeros(0, dtype=np.int64)
+    x_last = np.array([rf._x for rf in counters])
+    d_last = np.array([rf._d_last for rf in counters])
+    row, idx, val, x_new, d_new = _reversals_2d(x[start:], k0, x_last, d_last)
+    for rf, a, b in zip(counters, x_new.tolist(), d_new.tolist()):
+        rf._x = a
+        rf._d_last = b
+    if row.size == 0:
+        return empty_cycles(), np.zeros(0, dtype=np.int64)
+    # Sequences (residue + new reversals) of the counters that have new reversals.
+    nl_all = np.bincount(row, minlength=P)
+    act = np.flatnonzero(nl_all)
+    G = act.size
+    nl = nl_all[act]
+    rl = np.array([len(counters[r]._pv) for r in act.tolist()], dtype=np.int64)
+    tot = rl + nl
+    off = np.zeros(G + 1, dtype=np.int64)
+    np.cumsum(tot, out=off[1:])
+    T = int(off[-1])
+    grp = np.repeat(np.arange(G), tot)
+    rank = np.arange(T) - off[grp]
+    is_new = rank >= rl[grp]
+    seq_v = np.empty(T)
+    seq_i = np.empty(T, dtype=np.int64)
+    n_res = int(rl.sum())
+    if n_res:
+        seq_v[~is_new] = np.fromiter(chain.from_iterable(counters[r]._pv for r in act.tolist()),
+                                     float, n_res)
+        seq_i[~is_new] = np.fromiter(chain.from_iterable(counters[r]._pi for r in act.tolist()),
+                                     np.int64, n_res)
+    seq_v[is_new] = val                            # sorted by row, then index
+    seq_i[is_new] = idx
+    alive, local, local_g = _remove_local_cycles_grouped(seq_i, seq_v, grp)
+    # Untouched residue prefix of each sequence: the survivors of a group start with it (a
+    # group's first point is never removed, so no group is empty); it ends at the first
+    # survivor that is new or whose rank shows that an earlier point was removed.
+    ag = grp[alive]
+    gs = np.searchsorted(ag, np.arange(G + 1))          # survivors of group g: gs[g]:gs[g+1]
+    j_in = np.arange(alive.size) - gs[ag]
+    moved = (rank[alive] != j_in) | is_new[alive]
+    kk = np.minimum.reduceat(np.where(moved, j_in, T), gs[:-1])
+    kk = np.minimum(kk, gs[1:] - gs[:-1])
+    si_l = seq_i[alive].tolist()
+    sv_l = seq_v[alive].tolist()
+    out: list = []
+    owner: list = []
+    for r, k, a, b in zip(act.tolist(), kk.tolist(), gs[:-1].tolist(), gs[1:].tolist()):
+        rf = counters[r]
+        del rf._pi[k:]
+        del rf._pv[k:]
+        n0 = len(out)
+        _stack_push(rf._pi, rf._pv, si_l[a + k:b], sv_l[a + k:b], out, rf._head)
+        if len(out) > n0:
+            owner.append((r, len(out) - n0))
+    parts, pparts = [], []
+    if local is not None:
+        parts.append(local)
+        pparts.append(act[local_g])
+    if out:
+        parts.append(np.array(out, dtype=float))
+        pparts.append(np.repeat([o[0] for o in owner], [o[1] for o in owner]))
+    if not parts:
+        return empty_cycles(), np.zeros(0, dtype=np.int64)
+    if len(parts) == 1:
+        return parts[0], pparts[0]
+    return np.vstack(parts), np.concatenate(pparts)
+
+
+def _provisional_half_many(counters: Sequence['StreamingRainflow']):
+    """What :meth:`StreamingRainflow.provisional` ``('half')`` adds, for several counters.
+
+    Returns
+    -------
+    cycles : ndarray, shape (c, 3)
+        Range, mean and count of the cycles the end-of-stream step closes and of the residue's
+        half cycles (index columns omitted: for damage only).
+    owner : ndarray of int, shape (c,)
+        The counter of each cycle.
+    """
+    vals: list = []
+    lens: list = []
+    closing: list = []
+    cown: list = []
+    for p, rf in enumerate(counters):
+        pv = rf._pv
+        lo, hi = 0, len(pv)
+        if rf.n >= 3:
+            # The reference appends the last sample: push it on a virtual copy of the stack
+            # (the stack is pv[lo:hi] + [v]).
+            v = rf._x
+            n = hi + 1
+            while n >= 3:
+                x2 = pv[hi - 1]
+                X = v - x2
+                if X < 0.0:
+                    X = -X
+                x1 = pv[hi - 2]
+                Y = x2 - x1
+                if Y < 0.0:
+                    Y = -Y
+                if X < Y:
+                    break
+                cown.append(p)
+                if n == 3:
+                    closing.append((Y, 0.5 * (x1 + x2), 0.5))
+                    lo += 1
+                    n = 2
+                else:
+                    closing.append((Y, 0.5 * (x1 + x2), 1.0))
+                    hi -= 2
+                    n -= 2
+            vals += pv[lo:hi]
+            vals.append(v)
+            lens.append(hi - lo + 1)
+        else:
+            vals += pv
+            lens.append(hi)
+    v = np.array(vals, dtype=float)
+    own = np.repeat(np.arange(len(counters)), lens)
+    pair = np.flatnonzero(own[1:] == own[:-1])
+    a, b = v[pair], v[pair + 1]
+    cyc = np.empty((pair.size + len(closing), 3))
+    cyc[:pair.size, 0] = np.abs(a - b)
+    cyc[:pair.size, 1] = 0.5 * (a + b)
+    cyc[:pair.size, 2] = 0.5
+    owner = own[pair]
+    if closing:
+        cyc[pair.size:] = closing
+        owner = np.concatenate((owner, cown))
+    return cyc, owner
+
+
 def _as_cycles(out: list) -> np.ndarray:
     if not out:
         return empty_cycles()
@@ -194,51 +474,7 @@ class StreamingRainflow:
         if not np.isfinite(x).all():
             k = int(np.argmax(~np.isfinite(x)))
             raise BlockError('stress', 'finite values', f'{x[k]} at sample {self.n + k}')
-        k0 = self.n
-        self.n += x.size
-        start = 0
-        out: list = []
-        if k0 == 0:
-            # The first sample is a reversal; the second sets the first slope (maybe 0).
-            self._pi.append(0)
-            self._pv.append(float(x[0]))
-            self._x = float(x[0])
-            start = 1
-            if x.size == 1:
-                return empty_cycles()
-        if k0 + start == 1:
-            self._d_last = float(x[start]) - self._x
-            self._x = float(x[start])
-            start += 1
-        if start >= x.size:
-            return empty_cycles()
-        # Collapse plateaus: a sample equal to the previous distinct value is skipped.
-        c = np.concatenate(([self._x], x[start:]))
-        keep = np.empty(c.size, dtype=bool)
-        keep[0] = True
-        np.not_equal(c[1:], c[:-1], out=keep[1:])
-        pos = np.flatnonzero(keep)              # position 0 is the pending point
-        if pos.size > 1:
-            cv = c[pos]
-            d = np.diff(cv)                     # nonzero slopes
-            d_prev = np.empty_like(d)
-            d_prev[0] = self._d_last
-            d_prev[1:] = d[:-1]
-            rev = np.flatnonzero(d_prev * d < 0.0)      # the reference's test, same floats
-            if rev.size:
-                # Reversal value cv[j], reported at the sample before the confirming one.
-                idx = (k0 + start - 1) + pos[rev + 1] - 1
-                seq_i = np.concatenate((np.asarray(self._pi, dtype=np.int64), idx))
-                seq_v = np.concatenate((np.asarray(self._pv, dtype=float), cv[rev]))
-                seq_i, seq_v, local = _remove_local_cycles(seq_i, seq_v)
-                self._pi, self._pv = [], []
-                _stack_push(self._pi, self._pv, seq_i.tolist(), seq_v.tolist(), out,
-                            self._head)
-            self._x = float(cv[-1])
-            self._d_last = float(d[-1])
-            if rev.size and local is not None:
-                return np.vstack([local, _as_cycles(out)]) if out else local
-        return _as_cycles(out)
+        return _process_many([self], x[:, None])[0]
 
     def residue(self) -> np.ndarray:
         """The residue if the stream ended now: ``(r, 2)`` array of (sample index, value)."""

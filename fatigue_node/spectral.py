@@ -91,10 +91,14 @@ class StreamingWelch:
         count = 0 if buf.shape[0] < n else (buf.shape[0] - n) // step + 1
         if count:
             idx = np.arange(count)[:, None] * step + np.arange(n)[None, :]
-            seg = buf[idx]                                      # (count, n, P)
-            seg = seg - seg.mean(axis=1, keepdims=True)
-            spec = np.fft.rfft(seg * self._win[None, :, None], axis=1)
-            p = (spec.real ** 2 + spec.imag ** 2) * self._scale
+            seg = buf[idx]                                      # (count, n, P), a copy
+            # In place (same operations, same floats as out-of-place): fewer temporaries.
+            seg -= seg.mean(axis=1, keepdims=True)
+            seg *= self._win[None, :, None]
+            spec = np.fft.rfft(seg, axis=1)
+            p = spec.real ** 2
+            p += spec.imag ** 2
+            p *= self._scale
             p[:, 1:-1 if n % 2 == 0 else None, :] *= 2.0        # one-sided
             self._psd_sum += p.sum(axis=0)
             self.segments += count

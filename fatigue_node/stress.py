@@ -102,20 +102,60 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
     if method not in EQUIVALENT_METHODS:
         raise ParameterError('equivalent_stress', 'one of ' + ', '.join(EQUIVALENT_METHODS),
                              method)
-    sxx, syy, sxy = s[..., 0], s[..., 1], s[..., 2]
     if method == 'component':
         if component not in STRESS_COMPONENTS:
             raise ParameterError('stress_component', 'one of ' + ', '.join(STRESS_COMPONENTS),
                                  component)
         return s[..., STRESS_COMPONENTS.index(component)].copy()
+    if s.ndim == 1:
+        return _equivalent_kernel(s[None, 0], s[None, 1], s[None, 2], method)[0]
+    return _equivalent_kernel(s[..., 0], s[..., 1], s[..., 2], method)
+
+
+def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
+    """Signed von Mises or absolute-maximum principal stress from the components [Pa].
+
+    The same floating-point operations, in the same order, as the textbook expressions
+    ``sign * sqrt(max(sxx^2 - sxx syy + syy^2 + 3 sxy^2, 0))`` and
+    ``trace / 2 + sign * hypot((sxx - syy) / 2, sxy)`` with ``sign = +1 if trace >= 0 else -1``,
+    done in place; the sign is applied with ``copysign`` on ``trace + 0.0`` (which turns a
+    ``-0.0`` trace into ``+0.0``, so a zero trace still gets the + sign).
+    """
     trace = sxx + syy
-    # sign of the principal of largest magnitude == sign of the trace in plane stress; 0 -> +
-    sign = np.where(trace >= 0.0, 1.0, -1.0)
+    trace += 0.0
     if method == 'signed_von_mises':
-        vm = np.sqrt(np.maximum(sxx * sxx - sxx * syy + syy * syy + 3.0 * sxy * sxy, 0.0))
-        return sign * vm
+        vm = sxx * sxx
+        vm -= sxx * syy
+        vm += syy * syy
+        t = 3.0 * sxy
+        t *= sxy
+        vm += t
+        np.maximum(vm, 0.0, out=vm)
+        np.sqrt(vm, out=vm)
+        return np.copysign(vm, trace, out=vm)
     radius = np.hypot(0.5 * (sxx - syy), sxy)
-    return 0.5 * trace + sign * radius       # s1 if trace >= 0 else s2
+    np.copysign(radius, trace, out=radius)
+    radius += 0.5 * trace                   # s1 if trace >= 0 else s2
+    return radius
+
+
+#: OpenBLAS runs a GEMM with m n k <= 65536 * 4 multiply-adds on one thread. Larger products
+#: of this tall, thin shape gain nothing from threads, and on a loaded machine the thread
+#: hand-off costs milliseconds per block (measured: 8 ms for (500, 12) x (12, 96), 0.2 ms on one
+#: thread), so :func:`_product` splits them into row chunks below that size.
+_GEMM_SINGLE_THREAD_MNK = 65536 * 4
+
+
+def _product(f: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``f @ M`` computed in row chunks small enough for single-threaded BLAS."""
+    n, k = f.shape
+    rows = max(1, _GEMM_SINGLE_THREAD_MNK // max(1, k * M.shape[1]))
+    if n <= rows:
+        return f @ M
+    out = np.empty((n, M.shape[1]))
+    for a in range(0, n, rows):
+        np.matmul(f[a:a + rows], M, out=out[a:a + rows])
+    return out
 
 
 class StressModel:
@@ -185,6 +225,9 @@ class StressModel:
         self.source = str(source)
         # (F, 3P) for one BLAS call in tensor()
         self._HT = np.ascontiguousarray(self.H.reshape(P * 3, F).T)
+        # (F, 3P) component-major ([sxx of every probe, syy ..., sxy ...]) for equivalent():
+        # the components come out as contiguous column blocks.
+        self._HC = np.ascontiguousarray(self.H.transpose(1, 0, 2).reshape(3 * P, F).T)
 
     @classmethod
     def from_matrix(cls, H, probe_names, force_channels, kt=1.0, probe_xy=None,
@@ -225,7 +268,7 @@ class StressModel:
         """Stress tensors ``(n, P, 3)`` in Pa from forces ``(n, F)`` in N (column order =
         :attr:`force_channels`)."""
         f = self._forces(forces)
-        return (f @ self._HT).reshape(f.shape[0], self.n_probes, 3)
+        return _product(f, self._HT).reshape(f.shape[0], self.n_probes, 3)
 
     def equivalent(self, forces, method: str = 'signed_von_mises',
                    component: Optional[str] = None) -> np.ndarray:
@@ -236,7 +279,17 @@ class StressModel:
         if method == 'component' and component not in STRESS_COMPONENTS:
             raise ParameterError('stress_component', 'one of ' + ', '.join(STRESS_COMPONENTS),
                                  component)
-        return equivalent_stress(self.tensor(forces), method, component)
+        return self._equivalent(self._forces(forces), method, component)
+
+    def _equivalent(self, f: np.ndarray, method: str, component: Optional[str]) -> np.ndarray:
+        """:meth:`equivalent` for checked forces ``f (n, F)``: one matrix product into
+        component-major columns, then the kernel on contiguous blocks."""
+        P = self.n_probes
+        if method == 'component':
+            k = STRESS_COMPONENTS.index(component)
+            return _product(f, self._HC[:, k * P:(k + 1) * P])
+        c = _product(f, self._HC)
+        return _equivalent_kernel(c[:, :P], c[:, P:2 * P], c[:, 2 * P:], method)
 
     def select_probes(self, keep) -> 'StressModel':
         """A model with only the probes where ``keep`` (bool mask or names) is true."""

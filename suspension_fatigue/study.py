@@ -207,6 +207,15 @@ def run_scenario(task: Tuple[Dict, Scenario, List[Placement], List[MountVariant]
     Deterministic for its inputs (seeded road, exact simulation), so any executor gives the
     same rows.
     """
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: a matrix product's rounding depends on how BLAS splits it over threads,
+    # so this is what makes a pool, Dask workers and this process give identical numbers.
+    with threadpool_limits(limits=1):
+        return _run_scenario(task)
+
+
+def _run_scenario(task) -> List[Dict[str, Any]]:
     tree, scenario, placements, mounts, coupled = task
     from fatigue_node.pipeline import FatigueStage
     from fatigue_node.stress import stress_model_from_params

@@ -174,7 +174,9 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     """Run every node as its own process (console scripts); return the final damage values.
 
     Returns a dict with ``final_damage`` ({channel: value} of the last ``fatigue/damage``
-    block), ``t_last`` and ``blocks`` (damage blocks received).
+    block), ``t_last``, ``blocks`` (damage blocks received) and ``stream_wall_s`` (wall time
+    from starting the source to the last damage block, i.e. without process start-up and
+    discovery).
     """
     from diagnostic_msgs.msg import KeyValue  # noqa: F401 (type import check)
     from rclpy.executors import SingleThreadedExecutor
@@ -236,6 +238,7 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                 break
             if time.monotonic() > deadline:
                 raise GraphError(f'the node graph did not match within {discovery_timeout:g} s')
+        stream_wall0 = time.monotonic()
         future = start.call_async(Trigger.Request())
         while not future.done():
             executor.spin_once(timeout_sec=0.05)
@@ -259,7 +262,8 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                 raise GraphError(f'no damage block for {stall_timeout:g} s')
         last = damage[-1]
         return {'final_damage': dict(zip(last.channels, last.samples[-1].tolist())),
-                't_last': float(last.t[-1]), 'blocks': len(damage)}
+                't_last': float(last.t[-1]), 'blocks': len(damage),
+                'stream_wall_s': time.monotonic() - stream_wall0}
     finally:
         if node is not None:
             node.destroy_node()
