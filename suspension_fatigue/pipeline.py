@@ -108,8 +108,7 @@ class OfflinePipeline:
 
     def finish(self) -> PipelineResult:
         residue = self.params['fatigue'].get('residue', 'half')
-        self.fatigue.finish(residue=residue)
-        summary = self.fatigue.summary()
+        summary = self.fatigue.finish(residue=residue)
         summary.setdefault('stream', {})
         summary['stream'].update({
             'start': self.start, 'samples': self.samples, 'blocks': self.continuity.blocks,

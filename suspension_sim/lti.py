@@ -12,9 +12,12 @@ Exactness: for inputs that are linear between samples (FOH, the interpolation
 *Digital Control of Dynamic Systems*, 3rd ed., sec. 6.3.2.)
 
 Fast path: when the transition matrix is well diagonalizable (:func:`modal_form`), the
-recurrence runs in modal coordinates, one first-order ``scipy.signal.lfilter`` per real mode
-or complex-conjugate pair; otherwise (defective or ill-conditioned eigenvectors) the general
-recurrence runs. Both are exact and agree to rounding (``bench/sim.py``, ``docs/vehicle.md``).
+recurrence runs in modal coordinates, one complex mode per real eigenvalue or conjugate pair,
+all modes at once as a scaled prefix sum (``xi[t] = lam^t sum lam^-s g[s]``: one matmul for
+the drive, one ``cumsum``, one matmul for the outputs per segment; per-mode
+``scipy.signal.lfilter`` for modes too fast for the scaling); otherwise (defective or
+ill-conditioned eigenvectors) the general recurrence runs. All are exact and agree to
+rounding (``bench/sim.py``, ``docs/vehicle.md``).
 """
 from __future__ import annotations
 
@@ -177,9 +180,9 @@ class FOHSimulator:
     x0 : ndarray, shape (n,), optional
         State at the first sample (default zeros).
     fast : bool
-        Use the modal form (:func:`modal_form`, recurrence run by ``scipy.signal.lfilter``)
-        when the transition matrix is well diagonalizable; otherwise, or with ``fast=False``,
-        the general recurrence. Both are exact; they agree to rounding.
+        Use the modal form (:func:`modal_form`, recurrence run as a vectorized scan) when
+        the transition matrix is well diagonalizable; otherwise, or with ``fast=False``, the
+        general recurrence. Both are exact; they agree to rounding.
     """
 
     STATE_VERSION = 1
@@ -194,6 +197,9 @@ class FOHSimulator:
         self.x: Optional[np.ndarray] = None
         self.u_last: Optional[np.ndarray] = None
         self.modal = modal_form(self.discrete) if fast else None
+        self._pow: Optional[np.ndarray] = None     # scan tables lam^t, lam^-t (modal path)
+        self._ipow: Optional[np.ndarray] = None
+        self._buffers: dict = {}                  # work arrays reused across blocks
 
     @property
     def uses_modal_form(self) -> bool:
@@ -235,13 +241,13 @@ class FOHSimulator:
             raise ParameterError('u', f'an array of shape (k, {self.model.n_inputs})', u.shape)
         k = u.shape[0]
         d = self.discrete
-        X = np.empty((k, self.model.n_states))
         if k == 0:
             Y = np.empty((0, self.model.n_outputs))
-            return (Y, X) if return_states else Y
+            return (Y, np.empty((0, self.model.n_states))) if return_states else Y
         x, u_prev = self.x, self.u_last
         if self.modal is not None:
             return self._step_modal(u, x, u_prev, return_states)
+        X = np.empty((k, self.model.n_states))
         start = 0
         if x is None:
             x = self.x0.copy()
@@ -261,62 +267,114 @@ class FOHSimulator:
         Y = X @ d.C.T + u @ d.D.T
         return (Y, X) if return_states else Y
 
+    def _tables(self, n: int):
+        """``lam^t`` and ``lam^-t`` for ``t = 0..n-1`` (complex (n, r)), grown on demand.
+
+        Built once per simulator (:func:`_power_table`); a few ulps per entry.
+        """
+        if self._pow is None or self._pow.shape[0] < n:
+            size = min(self.modal.seg_max, max(n, 2 * (0 if self._pow is None
+                                                       else self._pow.shape[0])))
+            self._pow, self._ipow = _power_table(self.modal.log_lam, size), \
+                _power_table(-self.modal.log_lam, size)
+        return self._pow[:n], self._ipow[:n]
+
     def _step_modal(self, u, x, u_prev, return_states):
-        """The recurrence in modal coordinates, one first-order ``lfilter`` per mode.
+        """The recurrence in modal coordinates, all modes at once (scan) or one lfilter each.
 
         With ``xi[k] = z[k] - G1 u[k]`` the FOH recurrence becomes strictly causal,
-        ``xi[k+1] = lam xi[k] + (lam G1 + G0) u[k]``, run by ``lfilter([0, 1], [1, -lam])``;
-        then ``y = Re(C V xi) + (Re(C V G1) + D) u`` and ``x = Re(V xi) + Re(V G1) u``. Layouts
-        avoid complex copies: a real BLAS product gives the drive with real and imaginary
-        parts interleaved (viewed as complex), the responses are viewed back as reals.
+        ``xi[k+1] = lam xi[k] + Gp u[k]`` (``Gp = lam G1 + G0``), and
+        ``y = Re(C V xi) + (Re(C V G1) + D) u``, ``x = Re(V xi) + Re(V G1) u``. At the first
+        sample ``xi = W x0 - G1 u[0]``; after a block ``xi = lam W x + G0 u_last``, so every
+        sample of a block goes through the same code.
+
+        Scan: over a segment of ``L`` samples starting at ``xi[0]``,
+        ``xi[t] = lam^t (xi[0] + sum_{s=1..t} lam^-s Gp u[s-1])``: one matmul for the drive,
+        a scale, one ``cumsum`` and an unscale, for all modes at once (vectorized, no per-mode
+        calls). Rounding matches the recursion (each partial sum's error is scaled back by
+        ``lam^t``); ``L`` is bounded so ``|lam|^+-L`` stays within 1e+-150 (``seg_max``).
         """
         md = self.modal
         k = u.shape[0]
         if x is None:
-            x_first = self.x0.copy()
-            rest = u[1:]
-            u_prev = u[0]
+            xi = md.W @ self.x0 - md.G1 @ u[0]
         else:
-            x_first = None
-            rest = u
-        kr = rest.shape[0]
-        if kr:
-            z_prev = md.W @ (x if x_first is None else x_first)   # (r,) complex
-            xi0 = md.lam * (z_prev - md.G1 @ u_prev) + md.Gp @ u_prev    # xi at rest[0]
-            H = (rest[:, md.active] @ md.Gpi).view(complex)      # (kr, r): g' u[k]
-            XI = np.empty((kr, md.lam.size), dtype=complex)
-            for i in range(md.lam.size):
-                XI[:, i], _ = scipy.signal.lfilter(_B01, md.den[i], H[:, i], zi=xi0[i:i + 1])
-            XX = XI.view(float)                   # (kr, 2r) interleaved re/im
-            z_last = XI[-1] + md.G1 @ rest[-1]
-            self.x = (md.V @ z_last).real
-        else:
-            self.x = x_first.copy()
-        self.u_last = u[-1].copy()
-        d = self.discrete
+            xi = md.LW @ x + md.G0 @ u_prev
         if return_states:
-            X = np.empty((k, self.model.n_states))
-            off = 0 if x_first is None else 1
-            if off:
-                X[0] = x_first
-            if kr:
-                np.matmul(XX, md.Vri, out=X[off:])
-                X[off:] += rest @ md.VG1.T
-            Y = X @ d.C.T + u @ d.D.T
-            return Y, X
-        Y = np.empty((k, self.model.n_outputs))
-        off = 0
-        if x_first is not None:
-            Y[0] = d.C @ x_first + d.D @ u[0]
-            off = 1
-        if kr:
-            np.matmul(XX, md.CVri, out=Y[off:])
-            if md.e_active.size:
-                Y[off:] += rest[:, md.e_active] @ md.ET
-        return Y
+            M, cols, F = md.XYri, md.xy_cols, md.XYE    # [x | y] = XX M + u[:, cols] F
+        else:
+            M, cols, F = md.CVri, md.out_cols, md.ET
+        out = np.empty((k, M.shape[1]))         # fresh: the caller keeps it
+        if md.seg_max:
+            # segment by segment, so the work arrays stay in cache between the passes
+            L = min(md.seg_max, SCAN_SEGMENT)
+            XI = self._scratch('xi', min(L, k), md.lam.size, complex)
+            FT = None if cols is None else self._scratch('ft', min(L, k), M.shape[1], float)
+            for s0 in range(0, k, L):
+                n = min(L, k - s0)
+                seg = XI[:n]
+                seg[0] = xi
+                if n > 1 and md.in_cols is not None:
+                    np.matmul(u[s0:s0 + n - 1, md.in_cols], md.Gpi, out=seg.view(float)[1:])
+                elif n > 1:
+                    seg[1:] = 0.0
+                pw, ipw = self._tables(n)
+                np.multiply(seg, ipw, out=seg)
+                np.cumsum(seg, axis=0, out=seg)
+                np.multiply(seg, pw, out=seg)
+                o = out[s0:s0 + n]
+                np.matmul(seg.view(float), M, out=o)
+                if cols is not None:
+                    o += np.matmul(u[s0:s0 + n, cols], F, out=FT[:n])
+                if s0 + n < k:
+                    xi = md.lam * seg[-1] + md.Gp @ u[s0 + n - 1]
+            xi_last = seg[-1]
+        else:
+            XI = np.empty((k, md.lam.size), dtype=complex)
+            H = (u[:-1, md.in_cols] @ md.Gpi).view(complex) if md.in_cols is not None \
+                else np.zeros((k - 1, md.lam.size), dtype=complex)
+            for i in range(md.lam.size):
+                XI[:, i], _ = scipy.signal.lfilter(_B01, md.den[i], np.r_[H[:, i], 0.0],
+                                                   zi=xi[i:i + 1])
+            np.matmul(XI.view(float), M, out=out)
+            if cols is not None:
+                out += u[:, cols] @ F
+            xi_last = XI[-1]
+        self.x = (md.V @ (xi_last + md.G1 @ u[-1])).real
+        self.u_last = u[-1].copy()
+        if return_states:
+            n = self.model.n_states
+            return out[:, n:], out[:, :n]
+        return out
+
+    def _scratch(self, name: str, k: int, width: int, dtype) -> np.ndarray:
+        """A reused (k, width) work array: fresh large arrays cost page faults on every block
+        (about as much as the arithmetic); blocks longer than ``SCRATCH_MAX_ROWS`` samples get a
+        temporary instead, so one long call does not pin its memory."""
+        if k > SCRATCH_MAX_ROWS:
+            return np.empty((k, width), dtype=dtype)
+        key = (name, width, np.dtype(dtype).char)
+        buf = self._buffers.get(key)
+        if buf is None or buf.shape[0] < k:
+            buf = self._buffers[key] = np.empty((k, width), dtype=dtype)
+        return buf[:k]
 
 
 _B01 = np.array([0.0, 1.0])
+
+
+def _power_table(log_lam: np.ndarray, size: int) -> np.ndarray:
+    """``exp(t log_lam)`` for ``t = 0..size-1``, shape (size, r), by doubling:
+    rows ``[n, 2n)`` are rows ``[0, n)`` times ``exp(n log_lam)`` (each entry a product of at
+    most ``log2(size)`` correctly rounded exponentials, against ``size * r`` complex ``exp``)."""
+    out = np.empty((size, log_lam.size), dtype=complex)
+    out[0] = 1.0
+    n = 1
+    while n < size:
+        w = min(n, size - n)
+        np.multiply(out[:w], np.exp(n * log_lam), out=out[n:n + w])
+        n += w
+    return out
 
 
 @dataclass(frozen=True)
@@ -325,7 +383,9 @@ class ModalFOH:
 
     One mode per real eigenvalue and one per complex-conjugate pair (the partner is the complex
     conjugate for real inputs): ``z[k+1] = lam z[k] + G0 u[k] + G1 u[k+1]``, ``z = W x`` and
-    ``x = Re(V z)``, where ``V`` holds each pair's eigenvector times 2.
+    ``x = Re(V z)``, where ``V`` holds each pair's eigenvector times 2. The products the
+    simulator needs per block are folded here once (``C V``, ``V G1``, ``D``; real matrices
+    with re/im interleaved per mode, so a complex array viewed as real multiplies them).
     """
 
     lam: np.ndarray      # (r,) complex
@@ -334,20 +394,45 @@ class ModalFOH:
     G0: np.ndarray       # (r, m) complex
     G1: np.ndarray       # (r, m) complex
     cond: float
-    active: np.ndarray = None   # inputs with a nonzero column in Gp = lam G1 + G0
+    LW: np.ndarray = None       # (r, n) complex: diag(lam) W
     Gp: np.ndarray = None       # (r, m) complex: lam G1 + G0 (strictly causal form)
-    Gpi: np.ndarray = None      # (m_a, 2r) real: Gp^T, re/im interleaved per mode
-    Vri: np.ndarray = None      # (2r, n) real: rows re(V^T), -im(V^T) interleaved
-    CVri: np.ndarray = None     # (2r, p) real: the same for C V
-    VG1: np.ndarray = None      # (n, m) real: Re(V G1)
-    den: tuple = ()             # per mode, the lfilter denominator [1, -lam]
-    e_active: np.ndarray = None  # inputs with a nonzero column in E = Re(C V G1) + D
+    in_cols: object = None      # slice / index array of the inputs with a nonzero Gp column
+    Gpi: np.ndarray = None      # (m_a, 2r) real: Gp^T for in_cols, re/im interleaved per mode
+    CVri: np.ndarray = None     # (2r, p) real: Re(Z (C V)^T) = Z.view(float) @ CVri
+    out_cols: object = None     # inputs with a nonzero column in E = Re(C V G1) + D
     ET: np.ndarray = None       # (m_e, p): the matching rows of E^T
+    XYri: np.ndarray = None     # (2r, n + p) real: [V | C V] interleaved the same way
+    xy_cols: object = None      # inputs with a nonzero column in [Re(V G1); E]
+    XYE: np.ndarray = None      # (m_xy, n + p): the matching rows of [Re(V G1); E]^T
+    den: tuple = ()             # per mode, the lfilter denominator [1, -lam]
+    log_lam: np.ndarray = None  # (r,) complex: log(lam)
+    seg_max: int = 0            # scan segment length bound (0: per-mode lfilter instead)
 
 
 #: Largest eigenvector-matrix condition number for the modal form. Rounding in the modal
 #: path grows like cond(V) * eps; 1e5 keeps it below ~1e-11 relative.
 MODAL_MAX_COND = 1e5
+#: Scan segments keep ``|lam|^+-L`` within ``exp(+-SCAN_LOG_RANGE)`` (1e+-150, far from
+#: overflow and from subnormals) and at most ``SCAN_MAX_SEGMENT`` samples (table size); modes
+#: decaying so fast that fewer than ``SCAN_MIN_SEGMENT`` samples fit run one lfilter each.
+SCAN_LOG_RANGE = 150 * np.log(10.0)
+SCAN_MAX_SEGMENT = 2048
+SCAN_MIN_SEGMENT = 256
+#: Samples per scan segment (the work arrays of one segment fit in a core's L2 cache).
+SCAN_SEGMENT = 1024
+#: Longest block whose work arrays a simulator keeps for the next block.
+SCRATCH_MAX_ROWS = 65536
+
+
+def _columns(mask):
+    """``mask`` (bool per input) as a slice when its True entries are contiguous, an index
+    array otherwise, or None when none is True (indexing by a slice makes no copy)."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return None
+    if idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
 
 
 def modal_form(d: 'DiscreteFOH', max_cond: float = MODAL_MAX_COND) -> Optional[ModalFOH]:
@@ -363,27 +448,22 @@ def modal_form(d: 'DiscreteFOH', max_cond: float = MODAL_MAX_COND) -> Optional[M
     W = np.linalg.inv(V)
     scale = max(1.0, np.abs(lam).max())
     tol = 1e-12 * scale
-    reps, used = [], np.zeros(n, dtype=bool)
-    for i in range(n):
-        if used[i]:
-            continue
-        if abs(lam[i].imag) <= tol:
-            reps.append((i, 1.0))
-            used[i] = True
-            continue
-        # partner: the unused eigenvalue closest to conj(lam[i])
-        cand = [j for j in range(n) if not used[j] and j != i]
-        if not cand:
+    # one representative per real eigenvalue and per complex-conjugate pair (the member with
+    # positive imaginary part; its partner must be the conjugate of another eigenvalue)
+    pos, neg = np.flatnonzero(lam.imag > tol), np.flatnonzero(lam.imag < -tol)
+    if pos.size != neg.size:
+        return None
+    if pos.size:
+        dist = np.abs(lam[neg][None, :] - np.conj(lam[pos])[:, None])
+        partner = dist.argmin(axis=1)
+        if np.unique(partner).size != pos.size or \
+                dist[np.arange(pos.size), partner].max() > 1e-9 * scale:
             return None
-        j = min(cand, key=lambda j: abs(lam[j] - np.conj(lam[i])))
-        if abs(lam[j] - np.conj(lam[i])) > 1e-9 * scale:
-            return None
-        used[i] = used[j] = True
-        reps.append((i, 2.0))
-    idx = [i for i, _ in reps]
-    w = np.array([wt for _, wt in reps])
+    real = np.abs(lam.imag) <= tol
+    idx = np.flatnonzero(real | (lam.imag > tol))
+    real = real[idx]
+    w = np.where(real, 1.0, 2.0)
     lam_r = lam[idx].astype(complex)
-    real = np.array([wt == 1.0 for _, wt in reps])
     lam_r[real] = lam_r[real].real
     Wr = W[idx]
     Vr = V[:, idx] * w
@@ -394,18 +474,35 @@ def modal_form(d: 'DiscreteFOH', max_cond: float = MODAL_MAX_COND) -> Optional[M
     G0, G1 = Wr @ d.G0, Wr @ d.G1
     r = lam_r.size
     Gp = lam_r[:, None] * G1 + G0
-    active = np.flatnonzero(np.abs(Gp).sum(axis=0) > 0)
-    Gpi = np.empty((active.size, 2 * r))
-    Gpi[:, 0::2], Gpi[:, 1::2] = Gp[:, active].real.T, Gp[:, active].imag.T
+
+    def interleave_cols(Mc):          # (r, k) complex -> (k, 2r) real, re/im per mode
+        out = np.empty((Mc.shape[1], 2 * r))
+        out[:, 0::2], out[:, 1::2] = Mc.real.T, Mc.imag.T
+        return out
 
     def interleave_rows(Mc):          # (k, r) complex -> (2r, k) real: Re(Z Mc^T) = ZZ out
         out = np.empty((2 * r, Mc.shape[0]))
         out[0::2], out[1::2] = Mc.real.T, -Mc.imag.T
         return out
 
-    E = (d.C @ Vr @ G1).real + d.D
-    e_active = np.flatnonzero(np.abs(E).sum(axis=0) > 0)
-    return ModalFOH(lam_r, Wr, Vr, G0, G1, float(cond), active, Gp, np.ascontiguousarray(Gpi),
-                    interleave_rows(Vr), interleave_rows(d.C @ Vr), (Vr @ G1).real,
-                    tuple(np.array([1.0, -lv]) for lv in lam_r), e_active,
-                    np.ascontiguousarray(E[:, e_active].T))
+    in_cols = _columns(np.abs(Gp).sum(axis=0) > 0)
+    Gpi = None if in_cols is None else np.ascontiguousarray(interleave_cols(Gp)[in_cols])
+    CV = d.C @ Vr
+    E = (CV @ G1).real + d.D                      # (p, m)
+    out_cols = _columns(np.abs(E).sum(axis=0) > 0)
+    ET = None if out_cols is None else np.ascontiguousarray(E.T[out_cols])
+    XE = np.vstack([(Vr @ G1).real, E])           # (n + p, m)
+    xy_cols = _columns(np.abs(XE).sum(axis=0) > 0)
+    XYE = None if xy_cols is None else np.ascontiguousarray(XE.T[xy_cols])
+    with np.errstate(divide='ignore'):
+        log_lam = np.log(lam_r)
+    rate = np.abs(log_lam.real).max()             # fastest decay or growth per sample
+    seg_max = SCAN_MAX_SEGMENT if rate == 0 else int(min(SCAN_MAX_SEGMENT,
+                                                         SCAN_LOG_RANGE / rate))
+    if not np.isfinite(log_lam).all() or seg_max < SCAN_MIN_SEGMENT:
+        seg_max = 0
+    return ModalFOH(lam_r, Wr, Vr, G0, G1, float(cond), lam_r[:, None] * Wr, Gp, in_cols,
+                    Gpi, np.ascontiguousarray(interleave_rows(CV)), out_cols, ET,
+                    np.ascontiguousarray(np.hstack([interleave_rows(Vr), interleave_rows(CV)])),
+                    xy_cols, XYE, tuple(np.array([1.0, -lv]) for lv in lam_r), log_lam,
+                    seg_max)

@@ -106,3 +106,18 @@ def test_bad_input_and_state(car):
         sim.set_state({'version': 99})
     with pytest.raises(StateError, match='dt'):
         sim.set_state({'version': 1, 'dt': 0.5, 'x': None, 'u_last': None})
+
+
+def test_long_blocks_span_several_internal_segments(car):
+    """Blocks longer than the fast path's internal segment (1024 samples) against lsim, and
+    splits that cut across segment boundaries."""
+    n = 9000
+    U = _road(n, seed=11)
+    T = np.arange(n) * DT
+    _, y_ref, _ = scipy.signal.lsim((car.A, car.B, car.C, car.D), U, T)
+    whole = FOHSimulator(car, DT).step_block(U)
+    assert _rel(whole, y_ref) < 1e-9
+    sim = FOHSimulator(car, DT)
+    cuts = [0, 1023, 1024, 1025, 3000, 7001, 9000]
+    parts = [sim.step_block(U[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+    assert _rel(np.vstack(parts), y_ref) < 1e-9

@@ -133,8 +133,7 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
                 raise GraphError(f'the graph made no progress for {stall_timeout:g} s '
                                  f'(source at t={road.sim_time} s, acknowledged t={acked} s)')
         # The same end-of-stream closing as offline replay (OfflinePipeline.finish).
-        fatigue.stage.finish(residue=params['fatigue']['residue'])
-        summary = fatigue.stage.summary()
+        summary = fatigue.stage.finish(residue=params['fatigue']['residue'])
         summary.setdefault('stream', {})
         summary['stream'].update({'blocks_published': road.blocks_published,
                                   'samples_published': road.samples_published})
