@@ -58,27 +58,20 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from msg_tools.blocks import from_block, to_block
 from msg_tools.errors import StateError, SuspensionFatigueError
+from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
+                                    PIPELINE_QOS)
 from msg_tools.nodes.flow import AckPublisher
 from msg_tools.nodes.ros_params import declare_schema
 from fatigue_node.pipeline import FATIGUE_SCHEMA, FatigueStage
 
 NODE_NAME = 'fatigue'
 
-#: Pipeline streams: a lost block changes every rainflow cycle after it, so RELIABLE; KEEP_LAST
-#: 64, never KEEP_ALL (ros2_toolchain.md); the source's flow window keeps the queue bounded.
-PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                          reliability=ReliabilityPolicy.RELIABLE)
-#: /diagnostics: reliable, depth 50 (architecture.md).
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                             reliability=ReliabilityPolicy.RELIABLE)
-DIAGNOSTICS_PERIOD = 1.0        # s
-LOG_THROTTLE = 5.0              # s between repeated warnings
+# QoS of every topic (and why): msg_tools.nodes.common.
 
 
 def _mount_section(params: Mapping[str, Any], mount_params: Optional[Mapping[str, Any]]):

@@ -48,33 +48,24 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
-from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
 from msg_tools.errors import SuspensionFatigueError
+from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
+                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth)
 from msg_tools.nodes.ros_params import declare_schema
 from suspension_sim.component import MOUNT_FORCE_SCHEMA
 from suspension_sim.mounts_stage import MountForceStage
 
 NODE_NAME = 'mount_force'
 
-#: Pipeline streams: a lost block changes every downstream rainflow cycle, so RELIABLE;
-#: KEEP_LAST 64, never KEEP_ALL (ros2_toolchain.md); the source's flow window bounds the queue.
-PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                          reliability=ReliabilityPolicy.RELIABLE)
-#: Wrenches feed viewers only: best effort, a short queue (a late sample is worthless).
-WRENCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.BEST_EFFORT)
-#: /diagnostics: reliable, depth 50 (architecture.md).
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                             reliability=ReliabilityPolicy.RELIABLE)
-DIAGNOSTICS_PERIOD = 1.0        # s
-LOG_THROTTLE = 5.0              # s between repeated warnings
+#: QoS of every topic: msg_tools.nodes.common (pipeline reliable/64, viewers best effort).
+WRENCH_QOS = VIEWER_QOS
 
 
 class MountForceNode(Node):
@@ -107,14 +98,8 @@ class MountForceNode(Node):
         self.decimation = self.params['wrench_decimation']
         # Wrenches are for viewers: capped in wall-clock rate (msg_tools.decimate).
         self._viewer = ViewerDecimator(self.decimation, self.params['viewer_max_rate_hz'])
-        self.continuity = StreamContinuity(self.dt)
-        self.blocks = 0
-        self.samples = 0
-        self.dropped = 0
-        self.last_t: Optional[float] = None
+        self.health = StreamHealth(self.dt)
         self.max_abs_force = 0.0
-        self.last_error = ''
-        self._status = None
         self._pub = self.create_publisher(Float64MultiArray, 'mounts/forces', PIPELINE_QOS)
         self._wrench_pubs = {m: self.create_publisher(WrenchStamped, f'mounts/wrench/{m}',
                                                       WRENCH_QOS) for m in self.mounts}
@@ -130,9 +115,17 @@ class MountForceNode(Node):
         self.get_logger().info(f'{NODE_NAME} ready')
 
     # ------------------------------------------------------------------ callbacks
+    @property
+    def continuity(self):
+        """The input stream's :class:`~msg_tools.blocks.StreamContinuity`."""
+        return self.health.continuity
+
+    @property
+    def dropped(self) -> int:
+        return self.health.dropped
+
     def _drop(self, reason: str) -> None:
-        self.dropped += 1
-        self.last_error = reason
+        self.health.drop(reason)
         self.get_logger().warning(f'dropped body-motion block: {reason}',
                                   throttle_duration_sec=LOG_THROTTLE)
         self._update_status()
@@ -144,17 +137,13 @@ class MountForceNode(Node):
         except SuspensionFatigueError as exc:
             self._drop(str(exc))
             return
-        expected = self.continuity.next_index
-        k0 = int(sample_index(block.t[0], self.dt))
-        if expected is not None and k0 < expected:
-            # Samples already processed: the FOH state cannot go back in time.
-            self.continuity.overlaps += 1
-            self._drop(f'overlap: expected t={expected * self.dt:.9g} s, got '
-                       f't={block.t[0]:.9g} s')
+        accepted, event = self.health.admit(block)
+        if not accepted:            # samples already processed: the state cannot rewind
+            self.get_logger().warning(f'dropped body-motion block: {self.health.last_error}',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            self._update_status()
             return
-        event = self.continuity.check(block)
         if event is not None:
-            self.last_error = str(event)
             self.get_logger().warning(f'body motion {event}', throttle_duration_sec=LOG_THROTTLE)
         try:
             out = self.stage.process(block)
@@ -162,9 +151,7 @@ class MountForceNode(Node):
             self._drop(str(exc))
             return
         self._pub.publish(to_block(out, None))
-        self.blocks += 1
-        self.samples += out.n
-        self.last_t = float(out.t[-1])
+        self.health.processed(out)
         self.max_abs_force = max(self.max_abs_force, float(np.abs(out.values).max()))
         self._publish_wrenches(out)
         self._update_status()
@@ -183,36 +170,15 @@ class MountForceNode(Node):
                 self._wrench_pubs[m].publish(msg)
 
     # ------------------------------------------------------------------ diagnostics
-    def _level(self) -> bytes:
-        c = self.continuity
-        return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
-            DiagnosticStatus.OK
-
     def _update_status(self) -> None:
-        status = (self._level(), self.dropped, self.continuity.gaps)
-        if status != self._status:
-            self._status = status
+        if self.health.changed():
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        c = self.continuity
-        level = self._level()
-        if level == DiagnosticStatus.OK:
-            message = 'running' if self.blocks else 'waiting for body motion'
-        else:
-            message = f'{self.dropped} dropped, {c.gaps} gap(s), {c.overlaps} overlap(s)'
-        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
-                                  hardware_id='mounts')
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('blocks', self.blocks), ('samples', self.samples), ('dropped', self.dropped),
-            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
-            ('overlaps', c.overlaps), ('last_t_s', self.last_t),
-            ('max_abs_force_n', self.max_abs_force), ('last_error', self.last_error),
-            ('location', self.stage.component.location),
-            ('mounts', ','.join(self.mounts)))]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(self.health.diagnostics(
+            NODE_NAME, 'mounts', 'body motion', self.get_clock().now().to_msg(),
+            (('max_abs_force_n', self.max_abs_force),
+             ('location', self.stage.component.location), ('mounts', ','.join(self.mounts)))))
 
 
 def main(args=None):

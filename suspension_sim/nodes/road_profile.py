@@ -57,24 +57,19 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from msg_tools.blocks import to_block
+from msg_tools.nodes.common import DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, PIPELINE_QOS
 from msg_tools.nodes.flow import FlowWindow
 from msg_tools.nodes.ros_params import declare_schema
 from suspension_sim.road import ROAD_PROFILE_SCHEMA, RoadProfileSource
 
 NODE_NAME = 'road_profile'
 
-#: Pipeline stream: a lost block changes every downstream cycle, so RELIABLE; KEEP_LAST 64
-#: (never KEEP_ALL, see ros2_toolchain.md): the flow window (<= 60 blocks) keeps it from
-#: overflowing.
-PROFILE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                         reliability=ReliabilityPolicy.RELIABLE)
+#: Pipeline stream (msg_tools.nodes.common): RELIABLE, KEEP_LAST 64; the flow window (<= 60
+#: blocks) keeps it from overflowing.
+PROFILE_QOS = PIPELINE_QOS
 #: /clock: only the latest time matters (architecture.md): best effort, depth 1.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT)
-#: /diagnostics: reliable, depth 50 (the contract for /diagnostics).
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                             reliability=ReliabilityPolicy.RELIABLE)
-DIAGNOSTICS_PERIOD = 1.0        # s
 #: Blocks published per callback at most, so acks and timers are served in between.
 MAX_BURST = 64
 

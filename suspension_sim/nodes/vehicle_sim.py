@@ -38,32 +38,23 @@ import math
 from typing import Optional
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
-from msg_tools.blocks import StreamContinuity, from_block, sample_index, to_block
 from msg_tools.errors import SuspensionFatigueError
+from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
+                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth)
 from msg_tools.nodes.ros_params import declare_schema
 from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA, VehicleStage
 
 NODE_NAME = 'vehicle_sim'
 
-#: Pipeline streams: a lost block changes every downstream rainflow cycle, so RELIABLE;
-#: KEEP_LAST 64, never KEEP_ALL (ros2_toolchain.md); the source's flow window bounds the queue.
-PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                          reliability=ReliabilityPolicy.RELIABLE)
-#: Odometry feeds viewers only: best effort, short queue (a late pose is worthless).
-ODOMETRY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                          reliability=ReliabilityPolicy.BEST_EFFORT)
-#: /diagnostics: reliable, depth 50 (architecture.md).
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                             reliability=ReliabilityPolicy.RELIABLE)
-DIAGNOSTICS_PERIOD = 1.0        # s
-LOG_THROTTLE = 5.0              # s between repeated warnings
+#: QoS of every topic: msg_tools.nodes.common (pipeline reliable/64, viewers best effort).
+ODOMETRY_QOS = VIEWER_QOS
 
 
 def _quaternion(roll: float, pitch: float):
@@ -93,13 +84,7 @@ class VehicleSimNode(Node):
         self.decimation = self.params['odometry_decimation']
         # Odometry is for viewers: capped in wall-clock rate (msg_tools.decimate).
         self._viewer = ViewerDecimator(self.decimation, self.params['viewer_max_rate_hz'])
-        self.continuity = StreamContinuity(self.dt)
-        self.blocks = 0
-        self.samples = 0
-        self.dropped = 0
-        self.last_t: Optional[float] = None
-        self.last_error = ''
-        self._status = None
+        self.health = StreamHealth(self.dt)
         self._body_pub = self.create_publisher(Float64MultiArray, 'vehicle/body_motion',
                                                PIPELINE_QOS)
         self._state_pub = self.create_publisher(Float64MultiArray, 'vehicle/state',
@@ -114,9 +99,17 @@ class VehicleSimNode(Node):
         self.get_logger().info(f'{NODE_NAME} ready')
 
     # ------------------------------------------------------------------ callbacks
+    @property
+    def continuity(self):
+        """The input stream's :class:`~msg_tools.blocks.StreamContinuity`."""
+        return self.health.continuity
+
+    @property
+    def dropped(self) -> int:
+        return self.health.dropped
+
     def _drop(self, reason: str) -> None:
-        self.dropped += 1
-        self.last_error = reason
+        self.health.drop(reason)
         self.get_logger().warning(f'dropped road block: {reason}',
                                   throttle_duration_sec=LOG_THROTTLE)
         self._update_status()
@@ -127,14 +120,12 @@ class VehicleSimNode(Node):
         except SuspensionFatigueError as exc:
             self._drop(str(exc))
             return
-        nxt = self.continuity.next_index
-        if nxt is not None and int(sample_index(block.t[0], self.dt)) < nxt:
-            # Samples already processed: the FOH state cannot go back in time.
-            self.continuity.check(block)
-            self._drop(f'block starts at t={block.t[0]:.9g} s, before the next expected '
-                       f'sample t={nxt * self.dt:.9g} s')
+        accepted, event = self.health.admit(block)
+        if not accepted:            # samples already processed: the FOH state cannot rewind
+            self.get_logger().warning(f'dropped road block: {self.health.last_error}',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            self._update_status()
             return
-        event = self.continuity.check(block)
         if event is not None:
             self.get_logger().warning(f'road profile {event}', throttle_duration_sec=LOG_THROTTLE)
         try:
@@ -147,9 +138,7 @@ class VehicleSimNode(Node):
         self._body_pub.publish(body_msg)
         self._state_pub.publish(state_msg)
         self._publish_odometry(body)
-        self.blocks += 1
-        self.samples += body.n
-        self.last_t = float(body.t[-1])
+        self.health.processed(body)
         self._update_status()
 
     def _publish_odometry(self, body) -> None:
@@ -171,34 +160,14 @@ class VehicleSimNode(Node):
             self._odom_pub.publish(msg)
 
     # ------------------------------------------------------------------ diagnostics
-    def _level(self) -> bytes:
-        c = self.continuity
-        return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
-            DiagnosticStatus.OK
-
     def _update_status(self) -> None:
-        status = (self._level(), self.dropped, self.continuity.gaps)
-        if status != self._status:
-            self._status = status
+        if self.health.changed():
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        c = self.continuity
-        level = self._level()
-        if level == DiagnosticStatus.OK:
-            message = 'running' if self.blocks else 'waiting for road profile'
-        else:
-            message = f'{self.dropped} dropped, {c.gaps} gap(s), {c.overlaps} overlap(s)'
-        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
-                                  hardware_id='vehicle')
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('blocks', self.blocks), ('samples', self.samples), ('dropped', self.dropped),
-            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
-            ('overlaps', c.overlaps), ('last_t_s', self.last_t),
-            ('last_error', self.last_error), ('model', self.params['model']))]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+        self._diag_pub.publish(self.health.diagnostics(
+            NODE_NAME, 'vehicle', 'road profile', self.get_clock().now().to_msg(),
+            (('model', self.params['model']),)))
 
 
 def main(args=None):

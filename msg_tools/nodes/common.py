@@ -1,0 +1,102 @@
+"""What the stream nodes share: QoS per kind of topic, and the health of one input stream.
+
+QoS (the reason is the contract of docs/architecture.md):
+
+* ``PIPELINE_QOS`` — pipeline blocks: a lost block changes every downstream rainflow cycle,
+  so RELIABLE; KEEP_LAST 64, never KEEP_ALL (``../shared/ros2_toolchain.md``: it stalls); the
+  source's flow window (8 blocks) keeps every queue far below 64.
+* ``VIEWER_QOS`` — one-sample viewer messages (Odometry, WrenchStamped): best effort, depth 10
+  (a late pose is worthless, a lost one costs nothing).
+* ``DIAGNOSTICS_QOS`` — /diagnostics: reliable, depth 50.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from msg_tools.blocks import Block, ContinuityEvent, StreamContinuity, sample_index
+
+PIPELINE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                          reliability=ReliabilityPolicy.RELIABLE)
+VIEWER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                             reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_PERIOD = 1.0        # s between periodic diagnostics
+LOG_THROTTLE = 5.0              # s between repeated warnings
+
+
+class StreamHealth:
+    """Counters, continuity and the diagnostic status of a node's one input stream.
+
+    Blocks that go back in time (samples already processed: a streaming state cannot rewind)
+    are refused; gaps are accepted and counted (the block is processed, the gap reported).
+    """
+
+    def __init__(self, dt: float):
+        self.continuity = StreamContinuity(dt)
+        self.dt = dt
+        self.blocks = 0
+        self.samples = 0
+        self.dropped = 0
+        self.last_t: Optional[float] = None
+        self.last_error = ''
+        self._reported = None
+
+    def admit(self, block: Block) -> Tuple[bool, Optional[ContinuityEvent]]:
+        """(accepted, continuity event); a refused block is not counted as processed."""
+        nxt = self.continuity.next_index
+        if nxt is not None and int(sample_index(block.t[0], self.dt)) < nxt:
+            self.continuity.overlaps += 1
+            self.drop(f'overlap: block starts at t={block.t[0]:.9g} s, before the next '
+                      f'expected sample t={nxt * self.dt:.9g} s')
+            return False, None
+        event = self.continuity.check(block)
+        if event is not None:
+            self.last_error = str(event)
+        return True, event
+
+    def drop(self, reason: str) -> None:
+        self.dropped += 1
+        self.last_error = reason
+
+    def processed(self, block: Block) -> None:
+        self.blocks += 1
+        self.samples += block.n
+        self.last_t = float(block.t[-1])
+
+    @property
+    def level(self) -> bytes:
+        c = self.continuity
+        return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
+            DiagnosticStatus.OK
+
+    def changed(self) -> bool:
+        """True once per change of (level, dropped, gaps): time to publish diagnostics."""
+        key = (self.level, self.dropped, self.continuity.gaps)
+        if key == self._reported:
+            return False
+        self._reported = key
+        return True
+
+    def diagnostics(self, name: str, hardware_id: str, waiting_for: str, stamp,
+                    extra: Iterable[Tuple[str, object]] = ()) -> DiagnosticArray:
+        """The DiagnosticArray of this stream's status (values as strings)."""
+        c = self.continuity
+        level = self.level
+        if level == DiagnosticStatus.OK:
+            message = 'running' if self.blocks else f'waiting for {waiting_for}'
+        else:
+            message = f'{self.dropped} dropped, {c.gaps} gap(s), {c.overlaps} overlap(s)'
+        status = DiagnosticStatus(level=level, name=name, message=message,
+                                  hardware_id=hardware_id)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('blocks', self.blocks), ('samples', self.samples), ('dropped', self.dropped),
+            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
+            ('overlaps', c.overlaps), ('last_t_s', self.last_t),
+            ('last_error', self.last_error), *extra)]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp
+        return msg
