@@ -11,6 +11,9 @@ venv: $(STAMP)
 
 $(STAMP): requirements.lock setup.py package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@# pip first: the editable install needs a PEP 660 pip (an old pip runs `setup.py develop`,
+	@# which puts the console scripts under lib/suspension_fatigue instead of .venv/bin).
+	$(PY) -m pip install --quiet --disable-pip-version-check $$(grep '^pip==' requirements.lock)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@touch $(STAMP)

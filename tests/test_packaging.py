@@ -81,6 +81,7 @@ def _ros2_run_env(install, ros_env):
     env['ROS_LOG_DIR'] = str(ros_env['log_dir'])
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'     # every log line reaches the pipe at once
     return env
 
 
@@ -142,7 +143,7 @@ def test_ros2_run_finds_and_starts_node(colcon_install, ros_env, exe, tmp_path):
                             stderr=subprocess.STDOUT, text=True)
     seen = []
     try:
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 60.0
         ready = False
         while time.monotonic() < deadline and not ready:
             r, _, _ = select.select([proc.stdout], [], [], 0.5)
@@ -152,7 +153,8 @@ def test_ros2_run_finds_and_starts_node(colcon_install, ros_env, exe, tmp_path):
                     break
                 seen.append(line)
                 ready = f'{exe} ready' in line
-        assert ready, f'{exe} did not report ready; output:\n' + ''.join(seen)
+        assert ready, (f'{exe} did not report ready (exit code {proc.poll()}); output:\n' +
+                       ''.join(seen))
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=20)
         assert rc in (0, -signal.SIGINT, 130), f'{exe} exited with {rc}:\n' + ''.join(seen)

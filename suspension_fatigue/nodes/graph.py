@@ -158,12 +158,24 @@ def _make_executor(kind: str, ctx):
 NODE_EXECUTABLES = ('recorder', 'fatigue', 'mount_force', 'vehicle_sim', 'road_profile')
 
 
+#: Node executable -> the module whose ``main()`` it runs (as in setup.py).
+NODE_MODULES = {
+    'road_profile': 'suspension_sim.nodes.road_profile',
+    'vehicle_sim': 'suspension_sim.nodes.vehicle_sim',
+    'mount_force': 'suspension_sim.nodes.mount_force',
+    'fatigue': 'fatigue_node.nodes.fatigue',
+    'recorder': 'msg_tools.nodes.recorder',
+}
+
+
 def _node_command(exe: str) -> List[str]:
-    """The console script of a node in this environment (``<venv>/bin/<exe>``)."""
+    """The console script of a node in this environment (``<venv>/bin/<exe>``), else the
+    same ``main()`` through this interpreter."""
     candidate = Path(sys.executable).parent / exe
     if candidate.exists():
         return [str(candidate)]
-    raise GraphError(f'node executable {exe!r} not found next to {sys.executable}')
+    return [sys.executable, '-c',
+            f'import sys; from {NODE_MODULES[exe]} import main; sys.exit(main())']
 
 
 def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
