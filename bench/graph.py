@@ -45,7 +45,8 @@ def bench_multi_process(duration, tmp):
     t0 = time.perf_counter()
     r = run_multi_process(p, out, log_dir=tmp)
     wall = time.perf_counter() - t0
-    return duration / wall, r
+    r['total_wall_s'] = wall       # with process start-up and discovery
+    return duration / r['stream_wall_s'], r
 
 
 def bench_replay(bag, start):
@@ -167,7 +168,8 @@ def main(argv=None) -> dict:
         rtf_one, s_one, bag = bench_one_process(args.duration, tmp)
         print(f'(a) one-process graph:   {rtf_one:8.1f}x real time  ({args.duration:g} s at 1 kHz)')
         rtf_multi, r_multi = bench_multi_process(args.duration, tmp)
-        print(f'(b) multi-process graph: {rtf_multi:8.1f}x real time')
+        print(f'(b) multi-process graph: {rtf_multi:8.1f}x real time (streaming; '
+              f"{r_multi['total_wall_s']:.1f} s wall with start-up and discovery)")
         rtf_replay, s_rep = bench_replay(bag, 'body_motion')
         rtf_replay_road, _ = bench_replay(bag, 'road')
         same = all(s_rep['probes'][k]['damage'] == v['damage'] for k, v in s_one['probes'].items())
@@ -179,6 +181,7 @@ def main(argv=None) -> dict:
         result = {
             'duration_s': args.duration, 'sample_rate_hz': 1000.0,
             'one_process_rtf': rtf_one, 'multi_process_rtf': rtf_multi,
+            'multi_process_total_wall_s': r_multi['total_wall_s'],
             'replay_body_motion_rtf': rtf_replay, 'replay_road_rtf': rtf_replay_road,
             'per_sample_baseline_rtf': rtf_base,
             'one_process_vs_baseline': rtf_one / rtf_base,

@@ -68,8 +68,24 @@ def _bin_cycles(cycles: np.ndarray, range_bin_width, mean_bin_width, key=None):
     integer key, e.g. the matrix) and the summed counts of each distinct bin."""
     i = np.floor(cycles[:, 0] / range_bin_width).astype(np.int64)
     j = np.floor(cycles[:, 1] / mean_bin_width).astype(np.int64)
-    cols = [i, j] if key is None else [key, i, j]
-    keys, inv = np.unique(np.column_stack(cols), axis=0, return_inverse=True)
+    cols = [i, j] if key is None else [np.asarray(key, dtype=np.int64), i, j]
+    if i.size == 0:
+        return [], []
+    # One mixed-radix int64 code per cycle (same lexicographic order as the rows): a 1-D
+    # unique is an order of magnitude faster than np.unique(axis=0) on rows.
+    lo = [int(c.min()) for c in cols]
+    span = [int(c.max()) - a + 1 for c, a in zip(cols, lo)]
+    if math.prod(span) < 2 ** 62:
+        code = cols[0] - lo[0]
+        for c, a, s in zip(cols[1:], lo[1:], span[1:]):
+            code = code * s + (c - a)
+        ucode, inv = np.unique(code, return_inverse=True)
+        keys = np.empty((ucode.size, len(cols)), dtype=np.int64)
+        for m in range(len(cols) - 1, -1, -1):
+            ucode, keys[:, m] = np.divmod(ucode, span[m])
+            keys[:, m] += lo[m]
+    else:
+        keys, inv = np.unique(np.column_stack(cols), axis=0, return_inverse=True)
     sums = np.bincount(inv.reshape(-1), weights=cycles[:, 2], minlength=len(keys))
     return keys.tolist(), sums.tolist()
 
@@ -175,6 +191,7 @@ class MinerDamage:
         self.sn = sn
         P = len(self.probe_names)
         self.counters = [StreamingRainflow() for _ in range(P)]
+        self._residue_cache: dict = {}              # flat residues between blocks (rainflow)
         # Closed cycles are kept as full and half (ASTM start rule) parts: the repeated-history
         # rule supersedes the half cycles.
         self.closed_full = np.zeros(P)              # damage of closed full cycles [-]
@@ -233,14 +250,16 @@ class MinerDamage:
             counts = mats[k]._counts
             counts[(a, b)] = counts.get((a, b), 0.0) + s
 
-    def _account_many(self, cycles: np.ndarray, owner: np.ndarray) -> None:
+    def _account_many(self, cycles: np.ndarray, owner: np.ndarray,
+                      d: Optional[np.ndarray] = None) -> None:
         """Damage, cycle counts and matrix cells of closed cycles ``(c, >=3)`` of the probes
-        ``owner (c,)``: one S-N evaluation for all probes."""
+        ``owner (c,)``: one S-N evaluation for all probes (or their damages ``d``)."""
         if cycles.shape[0] == 0:
             return
         P2 = 2 * self.n_probes
         key = 2 * np.asarray(owner, dtype=np.int64) + (cycles[:, 2] != 1.0)
-        d = self.sn.cycle_damage(cycles)
+        if d is None:
+            d = self.sn.cycle_damage(cycles)
         dsum = np.bincount(key, weights=d, minlength=P2)
         n = np.bincount(key, minlength=P2)
         self.closed_full += dsum[0::2]
@@ -280,8 +299,32 @@ class MinerDamage:
         if self.final is not None:
             raise StateError('MinerDamage.process: the stream has been finished')
         if s.shape[0]:
-            self._account_many(*_process_many(self.counters, s))
+            self._account_many(*_process_many(self.counters, s, self._residue_cache))
         return self.closed
+
+    def _process_checked_provisional(self, s: np.ndarray):
+        """:meth:`_process_checked` then :meth:`provisional` ``('half')``, with one S-N
+        evaluation for the closed and the residue cycles (element-wise, so the same damages).
+
+        Returns
+        -------
+        closed, provisional : ndarray, shape (P,)
+        """
+        if self.final is not None:
+            raise StateError('MinerDamage.process: the stream has been finished')
+        if s.shape[0]:
+            cycles, owner = _process_many(self.counters, s, self._residue_cache)
+        else:
+            cycles, owner = empty_cycles(), np.zeros(0, dtype=np.int64)
+        res, res_owner = _provisional_half_many(self.counters)
+        nc = cycles.shape[0]
+        both = np.empty((nc + res.shape[0], 3))
+        both[:nc] = cycles[:, :3]
+        both[nc:] = res
+        d = self.sn.cycle_damage(both)
+        self._account_many(cycles, owner, d[:nc])
+        closed = self.closed
+        return closed, closed + np.bincount(res_owner, weights=d[nc:], minlength=self.n_probes)
 
     def residue_cycles(self, p: int, residue: str = 'half') -> np.ndarray:
         """Cycles ending the stream now would add for probe ``p``."""
@@ -354,6 +397,7 @@ class MinerDamage:
                              + ' differ from ' + ','.join(self.probe_names))
         for rf, s in zip(self.counters, state['counters']):
             rf.set_state(s)
+        self._residue_cache.clear()
         self._pending = []
         self._pending_rows = 0
         self.closed_full = np.asarray(state['closed_full'], dtype=float)

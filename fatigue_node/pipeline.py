@@ -13,7 +13,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from msg_tools.blocks import DT_RELATIVE_TOLERANCE, Block, StreamContinuity, sample_index
+from msg_tools.blocks import DT_RELATIVE_TOLERANCE, Block, StreamContinuity, _scalar_index
 from msg_tools.errors import BlockError, ParameterError, StateError
 from msg_tools.params import Param, ParamSchema
 
@@ -147,7 +147,8 @@ class FatigueStage:
         self.gap_events: List[dict] = []
         self.first_t: Optional[float] = None
         self.last_t: Optional[float] = None
-        self.last_stress_block: Optional[Block] = None
+        self._last_stress: Optional[tuple] = None      # (forces block, stress (n, P))
+        self._last_stress_block: Optional[Block] = None
         self.last_provisional = np.zeros(len(self.probe_names))
 
     # -- streaming --------------------------------------------------------------------------
@@ -174,14 +175,15 @@ class FatigueStage:
                              f'{s[row, col]} in channel {block.channels[col]!r} at sample {row}')
         t = block.t
         if t.size > 1:
-            d = np.diff(t)
-            bad = np.abs(d - self.dt) > DT_RELATIVE_TOLERANCE * self.dt
-            if bad.any():
+            d = t[1:] - t[:-1]
+            # One reduction for the common case (t is finite here); the mask names the step.
+            if not np.abs(d - self.dt).max() <= DT_RELATIVE_TOLERANCE * self.dt:
+                bad = np.abs(d - self.dt) > DT_RELATIVE_TOLERANCE * self.dt
                 k = int(np.argmax(bad))
                 raise BlockError('data[t]', f"the stream's time step {self.dt!r} s",
                                  f'step {d[k]!r} s between samples {k} and {k + 1}')
         nxt = self.continuity.next_index
-        k0 = int(sample_index(t[0], self.dt))
+        k0 = _scalar_index(t[0], self.dt)
         if nxt is not None and k0 < nxt:
             raise BlockError('data[t]', f'samples after t={(nxt - 1) * self.dt:.9g} s '
                                         '(already processed)',
@@ -214,26 +216,37 @@ class FatigueStage:
         if self.first_t is None:
             self.first_t = float(forces_block.t[0])
         self.last_t = float(forces_block.t[-1])
-        closed = self.miner._process_checked(stress)      # finite (n, P): checked above
+        # finite (n, P): checked above. Closed damage, then the provisional ('half') damage.
+        closed, prov = self.miner._process_checked_provisional(stress)
         if self.welch is not None:
             self.welch.process(stress)
-        prov = self.miner.provisional('half')
         self.last_provisional = prov
-        self.last_stress_block = Block.from_columns(forces_block.t, stress,
-                                                    ('t',) + self.probe_names)
+        self._last_stress = (forces_block, stress)
+        self._last_stress_block = None
         return self._row(self.last_t, closed, prov)
+
+    @property
+    def last_stress_block(self) -> Optional[Block]:
+        """Equivalent stress [Pa] of the last processed block (built when first asked for)."""
+        if self._last_stress_block is None and self._last_stress is not None:
+            block, stress = self._last_stress
+            self._last_stress_block = Block.from_columns(block.t, stress,
+                                                         ('t',) + self.probe_names)
+        return self._last_stress_block
 
     def _life_h(self, damage: np.ndarray) -> np.ndarray:
         with np.errstate(divide='ignore'):
             return np.where(damage > 0, self.duration_s / 3600.0 / damage, np.inf)
 
     def _row(self, t: float, closed, prov) -> Block:
-        life = self._life_h(prov)
         row = np.empty(1 + 3 * len(self.probe_names))
         row[0] = t
-        row[1::3] = _cap(closed)
-        row[2::3] = _cap(prov)
-        row[3::3] = _cap(life)
+        row[1::3] = closed
+        row[2::3] = prov
+        row[3::3] = self._life_h(prov)
+        # The cap (_cap on each part) only when something is not finite: one check per row.
+        if not np.isfinite(row).all():
+            row = _cap(row)
         return Block(self.output_channels, row[None, :])
 
     def finish(self, residue: Optional[str] = None) -> dict:

@@ -145,10 +145,10 @@ def _remove_local_cycles_grouped(si: np.ndarray, sv: np.ndarray, grp: np.ndarray
                                  min_fraction: float = 0.05):
     """:func:`_remove_local_cycles` on several reversal sequences at once.
 
-    ``grp`` (sorted, non-decreasing) tells which sequence each point belongs to; a pair is
-    removed only when its four points ``r[j-1] .. r[j+2]`` lie in the same sequence, so every
-    sequence is reduced exactly as it would be alone. Passes repeat while they remove at least
-    ``min_fraction`` of the points left.
+    ``grp`` (sorted, each of ``0 .. G-1`` present) tells which sequence each point belongs to;
+    a pair is removed only when its four points ``r[j-1] .. r[j+2]`` lie in the same sequence,
+    so every sequence is reduced exactly as it would be alone. Passes repeat while they remove
+    at least ``min_fraction`` of the points left.
 
     Returns
     -------
@@ -159,37 +159,51 @@ def _remove_local_cycles_grouped(si: np.ndarray, sv: np.ndarray, grp: np.ndarray
     cycle_grp : ndarray of int, shape (c,)
         Their sequence.
     """
-    pos = np.arange(sv.size)
-    found, found_g = [], []
-    while sv.size >= 4:
-        R = np.abs(sv[1:] - sv[:-1])
+    T = sv.size
+    if T == 0:
+        return np.zeros(0, dtype=np.int64), None, None
+    G = int(grp[-1]) + 1
+    # The sequences are laid out one after the other with one NaN between neighbours: any
+    # window of four points that contains a NaN has a NaN range, and every comparison with it
+    # is false, so no pair is ever removed across two sequences (no group test per pass).
+    # ``pos`` maps the working points back to the input (-1 for the separators).
+    e = np.arange(T) + grp
+    v = np.full(T + G - 1, np.nan)
+    v[e] = sv
+    pos = np.full(T + G - 1, -1, dtype=np.int64)
+    pos[e] = np.arange(T)
+    first, second = [], []
+    n_real = T
+    while n_real >= 4:
+        R = np.abs(v[1:] - v[:-1])
         Z, Y, X = R[:-2], R[1:-1], R[2:]
-        a, b, c = sv[1:-2], sv[2:-1], sv[3:]
-        hit = (Z > Y) & (Y <= X) & (grp[:-3] == grp[3:]) & \
-            np.where(a > b, c >= a, c <= a)
+        a, b, c = v[1:-2], v[2:-1], v[3:]
+        hit = (Z > Y) & (Y <= X) & np.where(a > b, c >= a, c <= a)
         hit = np.flatnonzero(hit) + 1              # j of pair (j, j+1)
         if hit.size == 0:
             break
-        x1, x2 = sv[hit], sv[hit + 1]
-        cyc = np.empty((hit.size, 5))
-        cyc[:, 0] = np.abs(x1 - x2)
-        cyc[:, 1] = 0.5 * (x1 + x2)
-        cyc[:, 2] = 1.0
-        cyc[:, 3] = si[hit]
-        cyc[:, 4] = si[hit + 1]
-        found.append(cyc)
-        found_g.append(grp[hit])
-        keep = np.ones(sv.size, dtype=bool)
+        first.append(pos[hit])
+        second.append(pos[hit + 1])
+        keep = np.ones(v.size, dtype=bool)
         keep[hit] = False
         keep[hit + 1] = False
-        sv, si, grp, pos = sv[keep], si[keep], grp[keep], pos[keep]
-        if hit.size * 2 < min_fraction * sv.size:
+        v, pos = v[keep], pos[keep]
+        n_real -= 2 * hit.size
+        if hit.size * 2 < min_fraction * n_real:
             break
-    if not found:
-        return pos, None, None
-    if len(found) == 1:
-        return pos, found[0], found_g[0]
-    return pos, np.vstack(found), np.concatenate(found_g)
+    alive = pos[pos >= 0] if G > 1 else pos
+    if not first:
+        return alive, None, None
+    h1 = first[0] if len(first) == 1 else np.concatenate(first)
+    h2 = second[0] if len(second) == 1 else np.concatenate(second)
+    x1, x2 = sv[h1], sv[h2]
+    cyc = np.empty((h1.size, 5))
+    cyc[:, 0] = np.abs(x1 - x2)
+    cyc[:, 1] = 0.5 * (x1 + x2)
+    cyc[:, 2] = 1.0
+    cyc[:, 3] = si[h1]
+    cyc[:, 4] = si[h2]
+    return alive, cyc, grp[h1]
 
 
 def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray):
@@ -212,6 +226,18 @@ def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray
     """
     m, P = x.shape
     L = m + 1
+    # Common case first, in the samples' own (m, P) layout (no transpose): no plateau, i.e.
+    # no zero difference (a - b == 0 exactly when a == b for finite floats).
+    cm = np.empty((L, P))
+    cm[0] = x_last
+    cm[1:] = x
+    d = cm[1:] - cm[:-1]
+    if np.count_nonzero(d) == d.size:
+        prod = np.empty((m, P))
+        np.multiply(d_last, d[0], out=prod[0])
+        np.multiply(d[:-1], d[1:], out=prod[1:])
+        row, col = np.nonzero((prod < 0.0).T)        # sorted by signal, then index
+        return row, col + (k0 - 1), cm[col, row], cm[-1].copy(), d[-1].copy()
     c = np.empty((P, L))
     c[:, 0] = x_last
     c[:, 1:] = x.T
@@ -255,9 +281,25 @@ def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray
     return prow[q], pcol[q + 1] + (k0 - 2), cv[q], c[:, -1].copy(), d_new
 
 
-def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray):
+def _cached_residues(cache: Optional[dict], counters: Sequence['StreamingRainflow']):
+    """``(values, indices, lengths)`` of the counters' residues, flat in counter order, from
+    ``cache`` if it still describes them (each counter holds the very lists it was built
+    from: they are replaced, never edited, outside :func:`_process_many`), else None."""
+    if not cache or len(cache['pv']) != len(counters):
+        return None
+    for rf, pv, pi in zip(counters, cache['pv'], cache['pi']):
+        if rf._pv is not pv or rf._pi is not pi:
+            return None
+    return cache['v'], cache['i'], cache['lens']
+
+
+def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray,
+                  cache: Optional[dict] = None):
     """Feed the columns of ``x`` (shape (m, P), finite) to ``P`` counters that have all seen the
     same number of samples; return the closed cycles ``(c, 5)`` and their counter ``(c,)``.
+
+    ``cache`` (a dict owned by the caller, for the same counters on every call) keeps a flat
+    copy of the residues between calls, so they need not be gathered from the lists again.
 
     The reversals of every signal are found at once (:func:`_reversals_2d`), the local cycles of
     every residue + new reversals sequence are removed at once
@@ -273,6 +315,8 @@ def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray):
         rf.n = k0 + m
     start = 0
     if k0 < 2:
+        if cache is not None:
+            cache.clear()                   # the residue lists are edited in place here
         # The first sample is a reversal; the second sets the first slope (maybe 0).
         for p, rf in enumerate(counters):
             j = 0
@@ -314,34 +358,71 @@ def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray):
     seq_i = np.empty(T, dtype=np.int64)
     n_res = int(rl.sum())
     if n_res:
-        seq_v[~is_new] = np.fromiter(chain.from_iterable(counters[r]._pv for r in act.tolist()),
+        old = ~is_new
+        flat = _cached_residues(cache, counters)
+        if flat is not None:
+            fv, fi, flens = flat
+            if G < P:
+                sel = np.repeat(nl_all > 0, flens)
+                fv, fi = fv[sel], fi[sel]
+            seq_v[old] = fv
+            seq_i[old] = fi
+        else:
+            seq_v[old] = np.fromiter(chain.from_iterable(counters[r]._pv for r in act.tolist()),
                                      float, n_res)
-        seq_i[~is_new] = np.fromiter(chain.from_iterable(counters[r]._pi for r in act.tolist()),
+            seq_i[old] = np.fromiter(chain.from_iterable(counters[r]._pi for r in act.tolist()),
                                      np.int64, n_res)
     seq_v[is_new] = val                            # sorted by row, then index
     seq_i[is_new] = idx
     alive, local, local_g = _remove_local_cycles_grouped(seq_i, seq_v, grp)
-    # Untouched residue prefix of each sequence: the survivors of a group start with it (a
-    # group's first point is never removed, so no group is empty); it ends at the first
-    # survivor that is new or whose rank shows that an earlier point was removed.
     ag = grp[alive]
     gs = np.searchsorted(ag, np.arange(G + 1))          # survivors of group g: gs[g]:gs[g+1]
-    j_in = np.arange(alive.size) - gs[ag]
-    moved = (rank[alive] != j_in) | is_new[alive]
-    kk = np.minimum.reduceat(np.where(moved, j_in, T), gs[:-1])
-    kk = np.minimum(kk, gs[1:] - gs[:-1])
-    si_l = seq_i[alive].tolist()
-    sv_l = seq_v[alive].tolist()
+    # A group whose survivors have strictly decreasing ranges (X < Y at every point, compared
+    # as the stack compares them) is already a valid stack: pushing it emits nothing, so it
+    # becomes the residue as is, without the Python stack.
+    sva = seq_v[alive]
+    needs = np.zeros(G, dtype=bool)
+    if sva.size >= 3:
+        R = np.abs(sva[1:] - sva[:-1])
+        rising = (R[1:] >= R[:-1]) & (ag[2:] == ag[:-2])
+        needs[ag[2:][rising]] = True
+    sia = seq_i[alive]
+    si_l = sia.tolist()
+    sv_l = sva.tolist()
+    bounds = gs.tolist()
+    for g, r in enumerate(act.tolist()):
+        rf = counters[r]
+        rf._pi = si_l[bounds[g]:bounds[g + 1]]
+        rf._pv = sv_l[bounds[g]:bounds[g + 1]]
     out: list = []
     owner: list = []
-    for r, k, a, b in zip(act.tolist(), kk.tolist(), gs[:-1].tolist(), gs[1:].tolist()):
-        rf = counters[r]
-        del rf._pi[k:]
-        del rf._pv[k:]
-        n0 = len(out)
-        _stack_push(rf._pi, rf._pv, si_l[a + k:b], sv_l[a + k:b], out, rf._head)
-        if len(out) > n0:
-            owner.append((r, len(out) - n0))
+    slow = np.flatnonzero(needs)
+    if cache is not None:
+        if G == P and not slow.size:
+            # The survivors are every counter's new residue, in counter order.
+            cache.update(pv=[rf._pv for rf in counters], pi=[rf._pi for rf in counters],
+                         v=sva, i=sia, lens=gs[1:] - gs[:-1])
+        else:
+            cache.clear()
+    if slow.size:
+        # Untouched residue prefix of each sequence: the survivors of a group start with it (a
+        # group's first point is never removed, so no group is empty); it ends at the first
+        # survivor that is new or whose rank shows that an earlier point was removed. Only
+        # the points after it go through the stack.
+        j_in = np.arange(alive.size) - gs[ag]
+        moved = (rank[alive] != j_in) | is_new[alive]
+        kk = np.minimum.reduceat(np.where(moved, j_in, T), gs[:-1])
+        kk = np.minimum(kk, gs[1:] - gs[:-1])
+        for g, k in zip(slow.tolist(), kk[slow].tolist()):
+            r = int(act[g])
+            rf = counters[r]
+            a, b = bounds[g], bounds[g + 1]
+            del rf._pi[k:]
+            del rf._pv[k:]
+            n0 = len(out)
+            _stack_push(rf._pi, rf._pv, si_l[a + k:b], sv_l[a + k:b], out, rf._head)
+            if len(out) > n0:
+                owner.append((r, len(out) - n0))
     parts, pparts = [], []
     if local is not None:
         parts.append(local)

@@ -70,7 +70,8 @@ def equivalent_amplitude(sigma_a, sigma_m, material: Material, method: str = 'go
         raise ParameterError('mean_stress', 'one of ' + ', '.join(MEAN_STRESS_METHODS), method)
     Sa = np.asarray(sigma_a, dtype=float)
     Sm = np.asarray(sigma_m, dtype=float)
-    Sa, Sm = np.broadcast_arrays(Sa, Sm)
+    if Sa.shape != Sm.shape:
+        Sa, Sm = np.broadcast_arrays(Sa, Sm)
     if method == 'none':
         return Sa.copy()
     if not compressive_mean_benefit or method == 'gerber':
@@ -90,6 +91,8 @@ def equivalent_amplitude(sigma_a, sigma_m, material: Material, method: str = 'go
         else:   # swt
             smax = Sm + Sa
             return np.where(smax > 0.0, np.sqrt(np.maximum(smax, 0.0) * Sa), 0.0)
+        if not limit.any():
+            return Sa / denom           # what the general expression gives without a limit
         return np.where(limit, np.inf, Sa / np.where(limit, 1.0, denom))
 
 

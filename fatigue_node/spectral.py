@@ -30,6 +30,7 @@ import math
 from typing import Optional
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.special import gammaln
 
 from msg_tools.errors import ParameterError, StateError
@@ -49,6 +50,12 @@ class StreamingWelch:
     first sample of the stream (as ``scipy.signal.welch`` with ``noverlap=nperseg // 2``); a
     trailing partial segment is not used.
 
+    The periodograms are computed lazily: :meth:`process` only stores the samples (and the
+    static-mean sum); the segments are transformed in batches of about ``16 nperseg`` samples,
+    or when :meth:`psd` or :meth:`get_state` needs them. The floating-point operations (and
+    their grouping into each call's sum of periodograms) are exactly those of an eager
+    computation, so the PSD does not depend on when the batches run.
+
     Parameters
     ----------
     n_channels : int
@@ -57,6 +64,9 @@ class StreamingWelch:
     nperseg : int
         Segment length [samples], >= 8.
     """
+
+    #: Buffered samples (in segments) before a batch of periodograms is computed.
+    BATCH_SEGMENTS = 32
 
     def __init__(self, n_channels: int, fs: float, nperseg: int = 256):
         if int(nperseg) < 8:
@@ -70,11 +80,16 @@ class StreamingWelch:
         n = self.nperseg
         self._win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)     # periodic Hann
         self._scale = 1.0 / (self.fs * np.sum(self._win ** 2))
-        self._buf = np.zeros((0, self.P))
         self._psd_sum = np.zeros((n // 2 + 1, self.P))
         self.segments = 0
         self.n = 0
         self._sum = np.zeros(self.P)       # for the static mean
+        # Samples not consumed by a computed segment yet: _store[:_rows]. Its first row is the
+        # start of the next segment to compute.
+        self._store = np.empty((n + self.BATCH_SEGMENTS * self.step, self.P))
+        self._rows = 0
+        self._groups: list = []            # segments completed by each process() call, pending
+        self._vlen = 0                     # rows an eager estimator would hold in its buffer
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -84,44 +99,81 @@ class StreamingWelch:
     def process(self, x) -> None:
         """Add samples ``x`` of shape (n, P)."""
         x = np.asarray(x, dtype=float).reshape(-1, self.P)
-        self.n += x.shape[0]
+        m = x.shape[0]
+        self.n += m
         self._sum += x.sum(axis=0)
-        buf = np.vstack([self._buf, x]) if self._buf.size else x
+        if m == 0:
+            return
+        if self._rows + m > self._store.shape[0]:
+            self._flush()
+            if self._rows + m > self._store.shape[0]:
+                store = np.empty((self._rows + m + self.BATCH_SEGMENTS * self.step, self.P))
+                store[:self._rows] = self._store[:self._rows]
+                self._store = store
+        self._store[self._rows:self._rows + m] = x
+        self._rows += m
+        # What an eager estimator would do with this call: segments completed, rows kept.
         n, step = self.nperseg, self.step
-        count = 0 if buf.shape[0] < n else (buf.shape[0] - n) // step + 1
-        if count:
-            idx = np.arange(count)[:, None] * step + np.arange(n)[None, :]
-            seg = buf[idx]                                      # (count, n, P), a copy
+        length = self._vlen + m
+        count = 0 if length < n else (length - n) // step + 1
+        self._vlen = length - count * step
+        self._groups.append(count)
+        self.segments += count
+
+    def _flush(self) -> None:
+        """Compute the pending segments' periodograms and add them, call by call."""
+        total = sum(self._groups)
+        if total:
+            n, step = self.nperseg, self.step
+            # (total, n, P) view of the overlapping segments, no copy.
+            view = sliding_window_view(self._store[:(total - 1) * step + n], n, axis=0)
+            view = view[::step].transpose(0, 2, 1)
             # In place (same operations, same floats as out-of-place): fewer temporaries.
-            seg -= seg.mean(axis=1, keepdims=True)
+            seg = view - view.mean(axis=1, keepdims=True)
             seg *= self._win[None, :, None]
             spec = np.fft.rfft(seg, axis=1)
-            p = spec.real ** 2
-            p += spec.imag ** 2
+            p = np.square(spec.real)
+            np.square(spec.imag, out=seg[:, :p.shape[1]])
+            p += seg[:, :p.shape[1]]
             p *= self._scale
             p[:, 1:-1 if n % 2 == 0 else None, :] *= 2.0        # one-sided
-            self._psd_sum += p.sum(axis=0)
-            self.segments += count
-        self._buf = buf[count * step:].copy()
+            a = 0
+            for count in self._groups:
+                if count:
+                    self._psd_sum += p[a:a + count].sum(axis=0)
+                    a += count
+            left = self._rows - total * step
+            self._store[:left] = self._store[total * step:self._rows].copy()
+            self._rows = left
+        self._groups = []
 
     def psd(self) -> Optional[np.ndarray]:
         """Mean periodogram [unit^2/Hz], shape (nperseg // 2 + 1, P); None before a segment."""
-        return None if self.segments == 0 else self._psd_sum / self.segments
+        if self.segments == 0:
+            return None
+        self._flush()
+        return self._psd_sum / self.segments
 
     def mean(self) -> np.ndarray:
         """Static mean of each channel over all samples seen."""
         return self._sum / self.n if self.n else np.zeros(self.P)
 
     def get_state(self) -> dict:
+        self._flush()
         return {'kind': _STATE_KIND, 'P': self.P, 'fs': self.fs, 'nperseg': self.nperseg,
-                'buf': self._buf.tolist(), 'psd_sum': self._psd_sum.tolist(),
+                'buf': self._store[:self._rows].tolist(), 'psd_sum': self._psd_sum.tolist(),
                 'segments': self.segments, 'n': self.n, 'sum': self._sum.tolist()}
 
     def set_state(self, state: dict) -> None:
         if state.get('kind') != _STATE_KIND or state['P'] != self.P or \
                 state['nperseg'] != self.nperseg or state['fs'] != self.fs:
             raise StateError('StreamingWelch.set_state: state of another PSD estimator')
-        self._buf = np.asarray(state['buf'], dtype=float).reshape(-1, self.P)
+        buf = np.asarray(state['buf'], dtype=float).reshape(-1, self.P)
+        self._store = np.empty((max(buf.shape[0], self.nperseg)
+                                + self.BATCH_SEGMENTS * self.step, self.P))
+        self._store[:buf.shape[0]] = buf
+        self._rows = self._vlen = buf.shape[0]
+        self._groups = []
         self._psd_sum = np.asarray(state['psd_sum'], dtype=float)
         self.segments = int(state['segments'])
         self.n = int(state['n'])

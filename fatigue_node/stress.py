@@ -125,9 +125,11 @@ def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
     trace += 0.0
     if method == 'signed_von_mises':
         vm = sxx * sxx
-        vm -= sxx * syy
-        vm += syy * syy
-        t = 3.0 * sxy
+        t = sxx * syy
+        vm -= t
+        np.multiply(syy, syy, out=t)
+        vm += t
+        np.multiply(3.0, sxy, out=t)
         t *= sxy
         vm += t
         np.maximum(vm, 0.0, out=vm)
@@ -289,7 +291,11 @@ class StressModel:
             k = STRESS_COMPONENTS.index(component)
             return _product(f, self._HC[:, k * P:(k + 1) * P])
         c = _product(f, self._HC)
-        return _equivalent_kernel(c[:, :P], c[:, P:2 * P], c[:, 2 * P:], method)
+        # One copy into component-major contiguous blocks: the kernel's element-wise passes
+        # then run as single loops instead of one short loop per row (same floats).
+        comp = np.empty((3, f.shape[0], P))
+        np.copyto(comp, c.reshape(f.shape[0], 3, P).transpose(1, 0, 2))
+        return _equivalent_kernel(comp[0], comp[1], comp[2], method)
 
     def select_probes(self, keep) -> 'StressModel':
         """A model with only the probes where ``keep`` (bool mask or names) is true."""

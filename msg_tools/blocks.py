@@ -15,6 +15,7 @@ a ``Float64MultiArray`` (an rclpy message or a message decoded from MCAP by ``mc
 from __future__ import annotations
 
 import array
+import math
 from dataclasses import dataclass
 from typing import Iterable, Optional, Sequence
 
@@ -38,6 +39,15 @@ SAMPLE_LABEL = 'sample'
 def sample_index(t, dt: float):
     """Integer sample index ``round(t / dt)`` of time(s) ``t`` [s] on a grid of step ``dt`` [s]."""
     return np.rint(np.asarray(t, dtype=float) / dt).astype(np.int64)
+
+
+def _scalar_index(t, dt: float) -> int:
+    """``int(sample_index(t, dt))`` for one time, in plain Python floats (``round`` rounds
+    half to even like ``np.rint``); numpy only for a non-finite ratio."""
+    x = float(t) / dt
+    if math.isfinite(x):
+        return int(round(x))
+    return int(sample_index(t, dt))
 
 
 @dataclass(frozen=True)
@@ -133,14 +143,19 @@ def _validate_samples(samples: np.ndarray, channels: tuple, dt: Optional[float],
                       where: str) -> None:
     if samples.shape[0] == 0:
         raise BlockError(f'{where}dim[0].size', 'at least one sample', '0')
-    finite = np.isfinite(samples)
-    if not finite.all():
+    if not np.isfinite(samples).all():
+        finite = np.isfinite(samples)
         row, col = np.argwhere(~finite)[0]
         raise BlockError(f'{where}data', 'finite values',
                          f'{samples[row, col]} in channel {channels[col]!r} at sample {row}')
     t = samples[:, 0]
     if t.shape[0] > 1:
-        d = np.diff(t)
+        d = t[1:] - t[:-1]
+        ref = d[0] if dt is None else dt
+        # One test for the common case: every step within the tolerance of a positive ref
+        # implies strictly increasing time. The detailed checks below name what is wrong.
+        if ref > 0 and np.abs(d - ref).max() <= DT_RELATIVE_TOLERANCE * ref:
+            return
         if not (d > 0).all():
             k = int(np.argmax(~(d > 0)))
             raise BlockError(f'{where}data[t]', 'strictly increasing time',
@@ -302,8 +317,9 @@ class StreamContinuity:
 
     def check(self, block: Block) -> Optional[ContinuityEvent]:
         """Account for ``block``; return the event if it does not follow the previous one."""
-        k0 = int(sample_index(block.t[0], self.dt))
-        k1 = int(sample_index(block.t[-1], self.dt))
+        t = block.samples[:, 0]
+        k0 = _scalar_index(t[0], self.dt)
+        k1 = _scalar_index(t[-1], self.dt)
         event = None
         if self.next_index is not None and k0 != self.next_index:
             missing = k0 - self.next_index

@@ -68,6 +68,7 @@ class MountForceStage:
         self.static_forces = static_mount_forces(self.component).reshape(-1)
         self.output_channels = mount_force_channels(self.component.mount_names)
         self._next_index: Optional[int] = None
+        self._acc_columns = tuple(self.input_channels.index(c) for c in _ACC)
 
     def process(self, block: Block) -> Block:
         """Mount forces [N] for one body-motion block (same time base).
@@ -75,22 +76,33 @@ class MountForceStage:
         Raises
         ------
         BlockError
-            Wrong channels, a time step other than ``dt``.
+            Wrong channels, a non-finite time or acceleration, a time step other than
+            ``dt``. The state is unchanged when it raises.
         """
         if tuple(block.channels) != self.input_channels:
             raise BlockError('channels', ','.join(self.input_channels), ','.join(block.channels))
-        t = block.t
+        samples = block.samples
+        t = samples[:, 0]
+        u = samples[:, self._acc_columns]
+        if not (np.isfinite(u).all() and np.isfinite(t).all()):
+            used = (0,) + self._acc_columns
+            row, col = np.argwhere(~np.isfinite(samples[:, used]))[0]
+            name = self.input_channels[used[col]]
+            raise BlockError('data', 'finite values',
+                             f'{samples[row, used[col]]} in channel {name!r} at sample {row}')
         if t.size > 1:
-            d = np.diff(t)
-            if np.any(np.abs(d - self.dt) > DT_RELATIVE_TOLERANCE * self.dt):
+            d = t[1:] - t[:-1]
+            if not np.abs(d - self.dt).max() <= DT_RELATIVE_TOLERANCE * self.dt:
                 k = int(np.argmax(np.abs(d - self.dt)))
                 raise BlockError('data[t]', f"the stage's time step {self.dt!r} s",
                                  f'step {d[k]!r} s between samples {k} and {k + 1}')
-        u = block.columns(_ACC)
-        forces = self.simulator.step_block(u) + self.static_forces
+        Y = self.simulator.step_block(u)
+        out = np.empty((t.size, 1 + Y.shape[1]))
+        out[:, 0] = t
+        np.add(Y, self.static_forces, out=out[:, 1:])
         if t.size:
             self._next_index = int(np.rint(t[-1] / self.dt)) + 1
-        return Block.from_columns(t, forces, self.output_channels)
+        return Block(self.output_channels, out)
 
     def reset(self) -> None:
         """Forget the stream: the next block starts at rest relative to the body."""

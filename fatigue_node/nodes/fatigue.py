@@ -267,7 +267,10 @@ class FatigueNode(Node):
             ('blocks', c.blocks), ('samples', st.samples), ('dropped', self.dropped),
             ('gaps', c.gaps), ('missing_samples', c.missing_samples),
             ('last_t_s', st.last_t), ('checkpoint_file', self.checkpoint_path or ''),
-            ('resumed_from_t_s', self.resumed_from_t), ('last_error', self.last_error))]
+            ('resumed_from_t_s', self.resumed_from_t), ('last_error', self.last_error),
+            # Writer-side matching (a multi-process runner starts the source on these).
+            ('matched_fatigue/damage', self._pub.get_subscription_count()),
+            ('matched_pipeline/ack', self._ack.matched))]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)

@@ -35,6 +35,11 @@ class AckPublisher:
         self._pub = node.create_publisher(KeyValue, topic, ACK_QOS)
         self.last_t: Optional[float] = None
 
+    @property
+    def matched(self) -> int:
+        """Subscriptions matched to the ack publisher (the source's flow window)."""
+        return self._pub.get_subscription_count()
+
     def ack(self, t_last: float) -> None:
         self.last_t = float(t_last)
         self._pub.publish(KeyValue(key=self.consumer_name, value=repr(self.last_t)))

@@ -110,12 +110,14 @@ def adapted_qos(publisher_qos: List[QoSProfile]) -> QoSProfile:
 
 
 def _compatible(sub: QoSProfile, publisher_qos: List[QoSProfile]) -> bool:
+    # Only a publisher known to be incompatible counts: right after discovery the graph can
+    # report a policy as UNKNOWN, and re-subscribing then would lose (or duplicate) messages.
     for q in publisher_qos:
         if sub.reliability == ReliabilityPolicy.RELIABLE and \
-                q.reliability != ReliabilityPolicy.RELIABLE:
+                q.reliability == ReliabilityPolicy.BEST_EFFORT:
             return False
         if sub.durability == DurabilityPolicy.TRANSIENT_LOCAL and \
-                q.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+                q.durability == DurabilityPolicy.VOLATILE:
             return False
     return True
 
@@ -246,6 +248,8 @@ class Recorder(Node):
             KeyValue(key='flushes', value=str(self.bag.flush_count)),
             KeyValue(key='bad_damage_blocks', value=str(self.bad_damage_blocks)),
             KeyValue(key='write_errors', value=str(self.write_errors)),
+            # Writer-side matching of the ack (a multi-process runner starts the source on it).
+            KeyValue(key='matched_pipeline/ack', value=str(self.ack.matched)),
         ]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -189,7 +189,7 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     from starting the source to the last damage block, i.e. without process start-up and
     discovery).
     """
-    from diagnostic_msgs.msg import KeyValue  # noqa: F401 (type import check)
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -234,6 +234,29 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                          reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(Float64MultiArray, '/fatigue/damage',
                                  lambda m: damage.append(from_block(m)), qos)
+        diag: Dict[str, Dict[str, str]] = {}
+
+        def on_diag(msg):
+            for st in msg.status:
+                diag[st.name] = {kv.key: kv.value for kv in st.values}
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                                            reliability=ReliabilityPolicy.RELIABLE))
+        extra = 1 if record else 0
+        # Writer-side matches each node reports (a reader seeing a writer does not prove the
+        # writer sees the reader): without them the first blocks could be lost downstream.
+        needed = {('vehicle_sim', 'matched_vehicle/body_motion'): 1 + extra,
+                  ('mount_force', 'matched_mounts/forces'): 1 + extra,
+                  ('fatigue', 'matched_fatigue/damage'): 1 + extra,
+                  ('fatigue', 'matched_pipeline/ack'): 1}
+        if record:
+            needed[('recorder', 'matched_pipeline/ack')] = 1
+
+        def writers_matched():
+            try:
+                return all(int(diag.get(n, {}).get(k, -1)) >= v for (n, k), v in needed.items())
+            except ValueError:
+                return False
         start = node.create_client(Trigger, '/road_profile/start')
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
@@ -245,7 +268,8 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
         while True:
             executor.spin_once(timeout_sec=0.05)
             _check_alive(procs, log_dir)
-            if _graph_matched(node, expected) and start.service_is_ready():
+            if _graph_matched(node, expected) and writers_matched() and \
+                    start.service_is_ready():
                 break
             if time.monotonic() > deadline:
                 raise GraphError(f'the node graph did not match within {discovery_timeout:g} s')

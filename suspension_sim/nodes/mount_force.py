@@ -178,7 +178,9 @@ class MountForceNode(Node):
         self._diag_pub.publish(self.health.diagnostics(
             NODE_NAME, 'mounts', 'body motion', self.get_clock().now().to_msg(),
             (('max_abs_force_n', self.max_abs_force),
-             ('location', self.stage.component.location), ('mounts', ','.join(self.mounts)))))
+             ('location', self.stage.component.location), ('mounts', ','.join(self.mounts)),
+             # Writer-side matching (a multi-process runner starts the source on it).
+             ('matched_mounts/forces', self._pub.get_subscription_count()))))
 
 
 def main(args=None):

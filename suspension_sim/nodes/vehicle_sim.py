@@ -167,7 +167,9 @@ class VehicleSimNode(Node):
     def _publish_diagnostics(self) -> None:
         self._diag_pub.publish(self.health.diagnostics(
             NODE_NAME, 'vehicle', 'road profile', self.get_clock().now().to_msg(),
-            (('model', self.params['model']),)))
+            (('model', self.params['model']),
+             # Writer-side matching (a multi-process runner starts the source on it).
+             ('matched_vehicle/body_motion', self._body_pub.get_subscription_count()))))
 
 
 def main(args=None):
