@@ -9,7 +9,7 @@ road_profile:
     speed_kmh: 60.0
     seed: 1
     dt: 0.001                  # s
-    block_size: 500            # samples per /road/profile block
+    block_size: 1000           # samples per /road/profile block (1 s at 1 kHz)
     duration: 60.0             # s (0 = endless)
     two_track: correlated      # identical = the thesis' ergodic road (no roll input)
     input: random

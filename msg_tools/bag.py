@@ -819,6 +819,8 @@ def parse_topic_entry(entry: str) -> Tuple[str, Optional[str]]:
 
 
 RECORDER_SCHEMA = ParamSchema('recorder', (
+    Param('message_info', True, 'record each message\'s publish time from its message info; '
+          'false: publish time = receive time (needed with rclpy\'s EventsExecutor)'),
     Param('output_dir', '', 'Bag directory to create (must not exist or be empty); empty: '
           'rosbag2_<YYYY_MM_DD-HH_MM_SS> in the working directory'),
     Param('flush_period', DEFAULT_FLUSH_PERIOD, 'Maximum time between flushes to disk: a '

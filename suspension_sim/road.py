@@ -113,7 +113,9 @@ ROAD_PROFILE_SCHEMA = ParamSchema('road_profile', (
           element=float),
     Param('seed', 1, 'random seed of the road', '', min=0, max=2 ** 63 - 1),
     Param('dt', 0.001, 'sample time', 's', min=0.0, min_exclusive=True, max=1.0),
-    Param('block_size', 500, 'samples per block', 'samples', min=1, max=1_000_000),
+    # 1000: rclpy costs ~200 us per message whatever its size, so bigger blocks mean a faster
+    # graph; 1 s of data per block is still prompt for live life-consumed monitoring.
+    Param('block_size', 1000, 'samples per block', 'samples', min=1, max=1_000_000),
     Param('duration', 60.0, 'simulated duration; 0 = endless', 's', min=0.0),
     Param('two_track', 'correlated', 'left/right tracks: identical (thesis, ergodic), '
           'independent, or correlated (isotropic coherence for track_width)',

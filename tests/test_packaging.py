@@ -140,19 +140,21 @@ def test_ros2_run_finds_and_starts_node(colcon_install, ros_env, exe, tmp_path):
         extra = ['-p', f'output_dir:={tmp_path / "rec"}']
     proc = subprocess.Popen([str(path), '--ros-args', '--params-file', str(params)] + extra,
                             env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    seen = []
+                            stderr=subprocess.STDOUT, bufsize=0)
+    out = b''
     try:
+        # Raw reads of the pipe (a buffered readline can hold the line select() waits for).
         deadline = time.monotonic() + 60.0
         ready = False
         while time.monotonic() < deadline and not ready:
             r, _, _ = select.select([proc.stdout], [], [], 0.5)
             if r:
-                line = proc.stdout.readline()
-                if not line:
+                chunk = os.read(proc.stdout.fileno(), 65536)
+                if not chunk:
                     break
-                seen.append(line)
-                ready = f'{exe} ready' in line
+                out += chunk
+                ready = f'{exe} ready'.encode() in out
+        seen = [out.decode(errors='replace')]
         assert ready, (f'{exe} did not report ready (exit code {proc.poll()}); output:\n' +
                        ''.join(seen))
         proc.send_signal(signal.SIGINT)

@@ -71,7 +71,7 @@ def test_offline_pipeline_is_block_split_invariant():
 
 
 def test_offline_gap_is_detected_and_flagged():
-    p = _params(2.0)
+    p = _params(2.0, block_size=500)
     blocks = list(road_blocks(p))
     del blocks[1]
     s = OfflinePipeline(p, 'road').run(blocks).summary
@@ -108,10 +108,10 @@ def test_bag_reads_with_independent_reader(one_run):
     from rosbags.highlevel import AnyReader
     with AnyReader([one_run]) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
-        assert topics['/road/profile'] == 6           # 3 s in blocks of 500 at 1 kHz
-        assert topics['/vehicle/body_motion'] == 6
-        assert topics['/mounts/forces'] == 6
-        assert topics['/fatigue/damage'] == 6
+        assert topics['/road/profile'] == 3           # 3 s in blocks of 1000 at 1 kHz
+        assert topics['/vehicle/body_motion'] == 3
+        assert topics['/mounts/forces'] == 3
+        assert topics['/fatigue/damage'] == 3
         conns = [c for c in reader.connections if c.topic == '/mounts/forces']
         ts = []
         for conn, _, raw in reader.messages(connections=conns):
@@ -164,7 +164,7 @@ def test_live_gap_injected_is_detected_and_reported(ros_env):
                 super().next_block(n)
             return super().next_block(n)
 
-    p = _params(2.0)
+    p = _params(2.0, block_size=500)
     s = run_one_process(p, None, record=False, road_source=Skipping(p['road_profile']))
     assert s['gaps']['count'] == 1 and s['gap_flag']
     assert s['gaps']['missing_samples'] == 500

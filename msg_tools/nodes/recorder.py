@@ -183,6 +183,13 @@ class Recorder(Node):
         self._sub_qos[topic] = qos
 
     def _make_callback(self, topic: str):
+        if not self.params['message_info']:
+            # rclpy's EventsExecutor cannot pass message info (Kilted: SystemError); the
+            # publish time is then the receive time.
+            def message_callback_no_info(data):
+                self._on_message(topic, data, None)
+            return message_callback_no_info
+
         def message_callback(data, info):
             self._on_message(topic, data, info)
         return message_callback

@@ -64,7 +64,7 @@ def _ensure_localhost_discovery(env=os.environ) -> None:
 
 def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
                     stall_timeout: float = 30.0, record: bool = True,
-                    executor_kind: str = 'single', road_source=None) -> Dict:
+                    executor_kind: str = 'events', road_source=None) -> Dict:
     """Run the graph in this process; return the fatigue stage's summary (dict).
 
     Parameters
@@ -77,7 +77,9 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     stall_timeout : float
         Wall seconds without progress after which the run is declared stalled.
     executor_kind : {'events', 'single'}
-        ``SingleThreadedExecutor`` (default) or ``rclpy.experimental.EventsExecutor``.
+        ``rclpy.experimental.EventsExecutor`` (default; about 1.5x faster here; the recorder
+        then takes publish times = receive times, as the EventsExecutor cannot pass message
+        info) or ``SingleThreadedExecutor``.
     road_source : RoadProfileSource, optional
         Injected source (tests: e.g. one that skips a block to prove gaps are detected).
     """
@@ -96,10 +98,13 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     rclpy.init(context=ctx, args=[])
     nodes = []
     try:
+        executor, kind = _make_executor(executor_kind, ctx)
         if record:
             from msg_tools.nodes.recorder import Recorder
             rec_params = dict(params['recorder'])
             rec_params['output_dir'] = str(out_dir)
+            if kind == 'events':
+                rec_params['message_info'] = False
             nodes.append(Recorder(context=ctx,
                                       parameter_overrides=parameter_overrides(rec_params)))
         fatigue = FatigueNode(context=ctx,
@@ -114,7 +119,6 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
                                parameter_overrides=parameter_overrides(road_params),
                                source=road_source)
         nodes.append(road)
-        executor = _make_executor(executor_kind, ctx)
         for n in nodes:
             executor.add_node(n)
         last_progress_wall = time.monotonic()
@@ -145,14 +149,17 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
 
 
 def _make_executor(kind: str, ctx):
+    """(executor, kind actually used)."""
     if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
-            return EventsExecutor(context=ctx)
-        except ImportError:      # pragma: no cover - older rclpy
+            return EventsExecutor(context=ctx), 'events'
+        except (ImportError, OSError, ValueError, AttributeError):
+            # older rclpy, or a stderr without a file descriptor (EventsExecutor enables
+            # faulthandler on it): the standard executor does the same work, more slowly.
             pass
     from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=ctx)
+    return SingleThreadedExecutor(context=ctx), 'single'
 
 
 NODE_EXECUTABLES = ('recorder', 'fatigue', 'mount_force', 'vehicle_sim', 'road_profile')
