@@ -322,7 +322,36 @@ class FatigueStage:
             'gap_flag': self.continuity.gaps > 0,
             'rainflow_matrices': {p: self.miner.matrix(i, None if self.finished else res)
                                   .to_dict() for i, p in enumerate(names)},
+            'quasi_static_check': self.quasi_static_check(),
         }
+
+    #: Fraction of the stress variance below the band's upper frequency.
+    BAND_ENERGY = 0.99
+
+    def quasi_static_check(self) -> dict:
+        """Is the component's first natural frequency far above the stress band?
+
+        ``sigma = H F`` (quasi-static superposition) ignores the component's own dynamics; it
+        holds when the first elastic natural frequency is at least 3x the upper frequency of
+        the loading. The band's upper frequency is measured on the stress itself: the frequency
+        below which 99 % of the (Welch) stress variance lies, the largest over the probes.
+        Returns ``natural_frequency_hz``, ``stress_band_upper_hz`` and ``warning`` (None when
+        the assumption holds).
+        """
+        from .plate_fe import natural_frequency_warning
+        f1 = getattr(self.stress_model, 'natural_frequency_hz', None)
+        band = None
+        if self.welch is not None and self.welch.psd() is not None:
+            f = self.welch.frequencies
+            G = self.welch.psd()[1:]               # without the static mean (0 Hz)
+            cum = np.cumsum(G, axis=0)
+            total = cum[-1]
+            ok = total > 0
+            if ok.any():
+                idx = np.argmax(cum[:, ok] >= self.BAND_ENERGY * total[ok], axis=0)
+                band = float(f[1:][idx].max())
+        warning = None if band is None else natural_frequency_warning(f1, band)
+        return {'natural_frequency_hz': f1, 'stress_band_upper_hz': band, 'warning': warning}
 
     def _spectral(self, D) -> dict:
         if self.welch is None or self.welch.psd() is None:

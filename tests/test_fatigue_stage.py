@@ -169,3 +169,25 @@ def test_finish_repeat_and_static_failure():
     assert np.all(np.isfinite(out.samples))
     s = hot.finish()
     assert s['static_failure'] == ['hot'] and math.isinf(s['damage'])
+
+
+def test_quasi_static_check_compares_first_mode_with_the_stress_band():
+    """The stress band's upper frequency is measured on the stress (99 % of its variance):
+    a 10 Hz sine load gives ~10 Hz; a plate mode at 20 Hz (< 3 x 10) is flagged, 100 Hz not."""
+    import numpy as np
+
+    from fatigue_node.pipeline import FATIGUE_SCHEMA, FatigueStage
+    from fatigue_node.stress import StressModel
+    from msg_tools.blocks import Block
+
+    params = FATIGUE_SCHEMA.validate({'spectral_nperseg': 1024})
+    t = np.arange(8192) * 1e-3
+    forces = np.sin(2 * np.pi * 10.0 * t)[:, None] * 100.0
+    for f1, flagged in ((20.0, True), (100.0, False)):
+        model = StressModel.from_matrix(np.ones((1, 3, 1)) * 1e5, ['p'], ['fz_a'],
+                                        natural_frequency_hz=f1)
+        stage = FatigueStage(params, model)
+        stage.process(Block.from_columns(t, forces, ('t', 'fz_a')))
+        check = stage.finish()['quasi_static_check']
+        assert 9.0 < check['stress_band_upper_hz'] < 11.5
+        assert (check['warning'] is not None) is flagged

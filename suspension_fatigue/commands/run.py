@@ -73,6 +73,9 @@ def format_summary(summary: dict, title: str) -> str:
                  f"{summary.get('min_life_hours', float('inf')):.4g} h = "
                  f"{summary.get('min_life_repetitions', float('inf')):.4g} repetitions = "
                  f"{summary.get('min_life_km', float('inf')):.4g} km")
+    qs = summary.get('quasi_static_check') or {}
+    if qs.get('warning'):
+        lines.append(f"  warning: {qs['warning']}")
     ranked = sorted(probes.items(), key=lambda kv: -kv[1].get('damage', 0.0))[:5]
     if ranked:
         lines.append('  most damaged probes:')
