@@ -100,3 +100,45 @@ class StreamHealth:
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = stamp
         return msg
+
+
+class StreamNodeMixin:
+    """Drop/admit/status plumbing of a node that consumes one block stream.
+
+    The node sets ``self.health`` (:class:`StreamHealth`), ``INPUT_LABEL`` (for log lines, e.g.
+    ``'road block'``) and defines ``_publish_diagnostics()``.
+    """
+
+    INPUT_LABEL = 'block'
+
+    @property
+    def continuity(self):
+        """The input stream's :class:`~msg_tools.blocks.StreamContinuity`."""
+        return self.health.continuity
+
+    @property
+    def dropped(self) -> int:
+        return self.health.dropped
+
+    def _drop(self, reason: str) -> None:
+        """Count, log (throttled) and report a dropped input message."""
+        self.health.drop(reason)
+        self.get_logger().warning(f'dropped {self.INPUT_LABEL}: {reason}',
+                                  throttle_duration_sec=LOG_THROTTLE)
+        self._update_status()
+
+    def _admit(self, block) -> bool:
+        """Continuity bookkeeping; False (and reported) for a block that goes back in time."""
+        accepted, event = self.health.admit(block)
+        if not accepted:            # samples already processed: a stream state cannot rewind
+            self.get_logger().warning(f'dropped {self.INPUT_LABEL}: {self.health.last_error}',
+                                      throttle_duration_sec=LOG_THROTTLE)
+            self._update_status()
+        elif event is not None:
+            self.get_logger().warning(f'{self.INPUT_LABEL} stream {event}',
+                                      throttle_duration_sec=LOG_THROTTLE)
+        return accepted
+
+    def _update_status(self) -> None:
+        if self.health.changed():
+            self._publish_diagnostics()

@@ -57,7 +57,8 @@ from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
 from msg_tools.errors import SuspensionFatigueError
 from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
-                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth)
+                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth,
+                                    StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
 from suspension_sim.component import MOUNT_FORCE_SCHEMA
 from suspension_sim.mounts_stage import MountForceStage
@@ -68,7 +69,7 @@ NODE_NAME = 'mount_force'
 WRENCH_QOS = VIEWER_QOS
 
 
-class MountForceNode(Node):
+class MountForceNode(StreamNodeMixin, Node):
     """Mount forces of the component from the body-motion stream.
 
     Parameters
@@ -80,6 +81,8 @@ class MountForceNode(Node):
     stage : MountForceStage, optional
         Injected stage (tests); by default built from the declared parameters.
     """
+
+    INPUT_LABEL = 'body-motion block'
 
     def __init__(self, context=None, parameter_overrides=None,
                  vehicle_params: Optional[Mapping[str, Any]] = None,
@@ -115,21 +118,6 @@ class MountForceNode(Node):
         self.get_logger().info(f'{NODE_NAME} ready')
 
     # ------------------------------------------------------------------ callbacks
-    @property
-    def continuity(self):
-        """The input stream's :class:`~msg_tools.blocks.StreamContinuity`."""
-        return self.health.continuity
-
-    @property
-    def dropped(self) -> int:
-        return self.health.dropped
-
-    def _drop(self, reason: str) -> None:
-        self.health.drop(reason)
-        self.get_logger().warning(f'dropped body-motion block: {reason}',
-                                  throttle_duration_sec=LOG_THROTTLE)
-        self._update_status()
-
     def body_motion_callback(self, msg: Float64MultiArray) -> None:
         """Convert, check continuity, compute the forces, publish."""
         try:
@@ -137,14 +125,8 @@ class MountForceNode(Node):
         except SuspensionFatigueError as exc:
             self._drop(str(exc))
             return
-        accepted, event = self.health.admit(block)
-        if not accepted:            # samples already processed: the state cannot rewind
-            self.get_logger().warning(f'dropped body-motion block: {self.health.last_error}',
-                                      throttle_duration_sec=LOG_THROTTLE)
-            self._update_status()
+        if not self._admit(block):
             return
-        if event is not None:
-            self.get_logger().warning(f'body motion {event}', throttle_duration_sec=LOG_THROTTLE)
         try:
             out = self.stage.process(block)
         except SuspensionFatigueError as exc:
@@ -170,10 +152,6 @@ class MountForceNode(Node):
                 self._wrench_pubs[m].publish(msg)
 
     # ------------------------------------------------------------------ diagnostics
-    def _update_status(self) -> None:
-        if self.health.changed():
-            self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
         self._diag_pub.publish(self.health.diagnostics(
             NODE_NAME, 'mounts', 'body motion', self.get_clock().now().to_msg(),

@@ -47,7 +47,8 @@ from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
 from msg_tools.errors import SuspensionFatigueError
 from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
-                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth)
+                                    PIPELINE_QOS, VIEWER_QOS, StreamHealth,
+                                    StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
 from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA, VehicleStage
 
@@ -64,7 +65,7 @@ def _quaternion(roll: float, pitch: float):
     return sr * cp, cr * sp, -sr * sp, cr * cp
 
 
-class VehicleSimNode(Node):
+class VehicleSimNode(StreamNodeMixin, Node):
     """Vehicle simulation from the road stream (see the module docstring for the topics).
 
     Parameters
@@ -74,6 +75,8 @@ class VehicleSimNode(Node):
     stage : VehicleStage, optional
         Injected stage (tests); by default built from the declared parameters.
     """
+
+    INPUT_LABEL = 'road block'
 
     def __init__(self, context=None, parameter_overrides=None,
                  stage: Optional[VehicleStage] = None):
@@ -99,35 +102,14 @@ class VehicleSimNode(Node):
         self.get_logger().info(f'{NODE_NAME} ready')
 
     # ------------------------------------------------------------------ callbacks
-    @property
-    def continuity(self):
-        """The input stream's :class:`~msg_tools.blocks.StreamContinuity`."""
-        return self.health.continuity
-
-    @property
-    def dropped(self) -> int:
-        return self.health.dropped
-
-    def _drop(self, reason: str) -> None:
-        self.health.drop(reason)
-        self.get_logger().warning(f'dropped road block: {reason}',
-                                  throttle_duration_sec=LOG_THROTTLE)
-        self._update_status()
-
     def road_profile_callback(self, msg: Float64MultiArray) -> None:
         try:
             block = from_block(msg, VehicleStage.input_channels, dt=self.dt)
         except SuspensionFatigueError as exc:
             self._drop(str(exc))
             return
-        accepted, event = self.health.admit(block)
-        if not accepted:            # samples already processed: the FOH state cannot rewind
-            self.get_logger().warning(f'dropped road block: {self.health.last_error}',
-                                      throttle_duration_sec=LOG_THROTTLE)
-            self._update_status()
+        if not self._admit(block):
             return
-        if event is not None:
-            self.get_logger().warning(f'road profile {event}', throttle_duration_sec=LOG_THROTTLE)
         try:
             body, state = self.stage.process_with_state(block)
             body_msg = to_block(body, None)
@@ -160,10 +142,6 @@ class VehicleSimNode(Node):
             self._odom_pub.publish(msg)
 
     # ------------------------------------------------------------------ diagnostics
-    def _update_status(self) -> None:
-        if self.health.changed():
-            self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
         self._diag_pub.publish(self.health.diagnostics(
             NODE_NAME, 'vehicle', 'road profile', self.get_clock().now().to_msg(),
