@@ -163,3 +163,21 @@ def test_killed_node_restarts_from_checkpoint_with_same_damage(ros_context, tmp_
     for p in ('a', 'b'):
         assert got['probes'][p]['damage'] == expected['probes'][p]['damage']
     assert got['samples'] == expected['samples']
+
+
+def test_gap_is_reported_on_diagnostics_and_flagged(ros_context):
+    """A block missing from the stream: processed on, counted, WARN on /diagnostics."""
+    h = Harness(ros_context, FatigueNode(context=ros_context, stress_model=model()))
+    blocks = make_blocks(4)
+    for b in (blocks[0], blocks[1], blocks[3]):        # blocks[2] lost
+        h.send(b)
+
+    def gap_reported():
+        return any(s.name == 'fatigue' and s.level == DiagnosticStatus.WARN and
+                   any(kv.key == 'gaps' and kv.value == '1' for kv in s.values) and
+                   any(kv.key == 'missing_samples' and kv.value == '200' for kv in s.values)
+                   for d in h.diags for s in d.status)
+    spin_until(h.ex, gap_reported, 5.0)
+    summary = h.node.stage.summary()
+    assert summary['gap_flag'] and summary['gaps']['count'] == 1
+    h.close()
