@@ -183,3 +183,17 @@ def test_multi_process_graph_gives_the_one_process_numbers(ros_env, tmp_path):
         # provisional = closed + residue as half cycles = the ASTM end-of-stream result
         assert multi['final_damage'][f'{probe}_damage_provisional'] == \
             pytest.approx(d['damage'], rel=1e-12, abs=0), probe
+
+
+def test_multi_process_run_cli_records_the_whole_stream(ros_env, tmp_path, capsys):
+    """`run --processes multi`: the recorder (its own process) has every block before the
+    runner stops the nodes, and the recorded forces replay to the live damage."""
+    out = tmp_path / 'bag'
+    assert cli.main(['run', '--processes', 'multi', '--duration', '2', '--out', str(out),
+                     '--json', '--no-progress']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    s = doc['summary']
+    assert s['samples'] == 2000 and s['gaps']['count'] == 0
+    for probe, d in s['probes'].items():
+        assert s['live_final_damage'][f'{probe}_damage_provisional'] == \
+            pytest.approx(d['damage'], rel=1e-12, abs=0), probe

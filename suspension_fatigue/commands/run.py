@@ -123,7 +123,7 @@ def run(args) -> int:
         result = run_multi_process(params, out, progress=bar.update)
         summary = _summary_from_bag_or_damage(params, out, result)
     wall = time.monotonic() - wall0
-    bar.close(f'{duration / wall:.0f}x real time')
+    bar.close(f'{duration / wall:.3g}x real time')
     doc = {'summary': summary, 'parameters': params.as_tree(), 'params_source': params.source,
            'bag': str(out), 'wall_time_s': wall, 'real_time_factor_achieved': duration / wall,
            'processes': args.processes}
@@ -139,7 +139,7 @@ def run(args) -> int:
         print(json.dumps(doc, default=_json_default))
     else:
         print(format_summary(summary, f'run: {duration:g} s simulated in {wall:.1f} s '
-                                      f'({duration / wall:.0f}x real time), location '
+                                      f'({duration / wall:.3g}x real time), location '
                                       f"{params['mount_force'].get('location')}"))
         print(f'  bag: {out}   summary: {out / "summary.json"}')
         for p in plots:

@@ -196,7 +196,7 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     from starting the source to the last damage block, i.e. without process start-up and
     discovery).
     """
-    from diagnostic_msgs.msg import DiagnosticArray
+    from diagnostic_msgs.msg import DiagnosticArray, KeyValue
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -241,6 +241,14 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                          reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(Float64MultiArray, '/fatigue/damage',
                                  lambda m: damage.append(from_block(m)), qos)
+        acks: Dict[str, float] = {}
+
+        def on_ack(msg):
+            try:
+                acks[msg.key] = max(float(msg.value), acks.get(msg.key, float('-inf')))
+            except ValueError:
+                pass
+        node.create_subscription(KeyValue, '/pipeline/ack', on_ack, qos)
         diag: Dict[str, Dict[str, str]] = {}
 
         def on_diag(msg):
@@ -297,8 +305,9 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                 last_wall = time.monotonic()
                 if progress is not None:
                     progress(float(damage[-1].t[-1]))
-            if t_end is not None and damage and damage[-1].t[-1] >= t_end - 0.5 * dt:
-                break
+            if t_end is not None and damage and damage[-1].t[-1] >= t_end - 0.5 * dt and \
+                    (not record or acks.get('recorder', float('-inf')) >= t_end - 0.5 * dt):
+                break                  # the recorder has written the last block too
             _check_alive(procs, log_dir)
             if time.monotonic() - last_wall > stall_timeout:
                 raise GraphError(f'no damage block for {stall_timeout:g} s')
