@@ -2,13 +2,17 @@
 # SI units, ISO 8855 axes (x forward, y left, z up), corners FL, FR, RL, RR.
 # Each section is validated by its node's schema (unknown keys are an error).
 
+# Shared by every node (ROS 2 wildcard section): the one sample step of the pipeline.
+/**:
+  ros__parameters:
+    dt: 0.001                  # s (1 kHz)
+
 road_profile:
   ros__parameters:
     # Thesis ch. 4: a rough road (ISO 8608 class D, see docs/road.md) at 60 km/h.
     road_class: D
     speed_kmh: 60.0
     seed: 1
-    dt: 0.001                  # s
     block_size: 1000           # samples per /road/profile block (1 s at 1 kHz)
     duration: 60.0             # s (0 = endless)
     two_track: correlated      # identical = the thesis' ergodic road (no roll input)
@@ -37,7 +41,6 @@ vehicle_sim:
     seat_damping: 0.0
     seat_x: 0.0
     seat_y: 0.0
-    dt: 0.001                  # s, must equal road_profile.dt (blocks with another step are dropped)
     viewer_max_rate_hz: 30.0   # Odometry at most 30 per wall second (viewers only)
     odometry_decimation: 10    # nav_msgs/Odometry every 10th sample (100 Hz at dt 0.001)
 
@@ -66,7 +69,6 @@ mount_force:
     body_front_overhang: 0.85  # m, front edge ahead of the front axle
     attachment_height: 0.25    # m, mounting surface above the body CG
     gravity: 9.80665           # m/s^2, static preload of the mounts (0 = dynamic only)
-    dt: 0.001                  # s, step of /vehicle/body_motion
     vehicle_params_file: ''    # node only: where the vehicle_sim section is (ros2 run)
     viewer_max_rate_hz: 30.0   # WrenchStamped at most 30 per wall second per mount
     wrench_decimation: 50      # WrenchStamped every 50 samples (20 Hz at dt = 1 ms)
@@ -81,8 +83,7 @@ fatigue:
     mean_stress: goodman             # thesis eq. 5.5
     sn_extension: none               # pure Basquin, as the thesis
     residue: half                    # ASTM half cycles; repeat = life in repetitions B_f
-    dt: 0.001                        # s, the road stream's step
-    speed_kmh: 60.0                  # life in km (the road's constant speed)
+    matrix_bin_width: 100000.0       # Pa: 0.1 MPa rainflow-matrix bins (small stresses here)
     checkpoint_file: ''
     checkpoint_period: 10.0          # s
 

@@ -817,9 +817,10 @@ def natural_frequency_warning(natural_frequency_hz: Optional[float], road_band_u
         return ('first natural frequency of the component unknown (imported influence matrix): '
                 'the quasi-static stress assumption is not checked')
     if natural_frequency_hz < factor * road_band_upper_hz:
-        return (f'first natural frequency {natural_frequency_hz:.1f} Hz is below {factor:g} x '
-                f'the road band upper frequency {road_band_upper_hz:.1f} Hz: quasi-static '
-                'stresses underestimate the dynamic response')
+        return (f'first natural frequency {natural_frequency_hz:.1f} Hz of the component is '
+                f'below {factor:g} x the upper frequency {road_band_upper_hz:.1f} Hz of the '
+                'loading band: quasi-static stresses may underestimate the dynamic response '
+                '(docs/stress.md)')
     return None
 
 

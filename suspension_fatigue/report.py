@@ -199,12 +199,16 @@ def _rainflow_plot(plt, matrix: dict, probe: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6.4, 5))
     if len(cells):
         wr, wm = matrix['range_bin_width_pa'], matrix['mean_bin_width_pa']
-        ax.scatter((cells[:, 1] + wm / 2) / 1e6, (cells[:, 0] + wr / 2) / 1e6,
-                   c=np.log10(cells[:, 2]), s=18, marker='s', cmap='viridis')
-        sm = plt.cm.ScalarMappable(cmap='viridis', norm=plt.Normalize(
-            np.log10(cells[:, 2]).min(), np.log10(cells[:, 2]).max()))
-        fig.colorbar(sm, ax=ax, label='log10 cycles')
-    ax.set(xlabel='mean [MPa]', ylabel='range [MPa]', title=f'Rainflow matrix, {probe}')
+        i = np.rint(cells[:, 0] / wr).astype(int)
+        j = np.rint(cells[:, 1] / wm).astype(int)
+        counts = np.full((i.max() - i.min() + 1, j.max() - j.min() + 1), np.nan)
+        counts[i - i.min(), j - j.min()] = cells[:, 2]
+        r_edges = (np.arange(i.min(), i.max() + 2) * wr) / 1e6
+        m_edges = (np.arange(j.min(), j.max() + 2) * wm) / 1e6
+        mesh = ax.pcolormesh(m_edges, r_edges, np.log10(counts), cmap='viridis')
+        fig.colorbar(mesh, ax=ax, label='log10 cycles per cell')
+    ax.set(xlabel='mean [MPa]', ylabel='range [MPa]',
+           title=f'Rainflow matrix (range x mean), {probe}')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -211,7 +211,7 @@ def test_component_frequency_warning():
     assert 60.0 < m.natural_frequency_hz < 110.0       # free 0.4 x 0.3 x 3 mm steel: ~81 Hz
     assert natural_frequency_warning(m.natural_frequency_hz, 20.0) is None
     msg = natural_frequency_warning(m.natural_frequency_hz, 50.0)
-    assert 'below 3 x the road band' in msg
+    assert 'below 3 x the upper frequency' in msg
     assert 'unknown' in natural_frequency_warning(None, 20.0)
 
 
