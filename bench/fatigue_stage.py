@@ -3,7 +3,7 @@
 The default thesis configuration (``load_pipeline_params(duration=60)``: 16 bolt-hole probes x
 top/bottom = 32 probes, 12 force channels, dt = 1 ms) is driven with the mount forces of the real
 chain ``road -> VehicleStage -> MountForceStage`` (60 s of road, generated once). The
-:class:`fatigue_node.pipeline.FatigueStage` processes them in blocks of 500 and 5000 samples
+:class:`fatigue_node.pipeline.FatigueStage` processes them in blocks of 500, 1000 (the product default) and 5000 samples
 (stress, streaming rainflow, Miner, provisional damage, Welch PSD: everything ``process`` does);
 the best of a few repeats gives samples/s and the real-time factor at 1 kHz.
 
@@ -34,7 +34,7 @@ from suspension_sim.mounts_stage import MountForceStage  # noqa: E402
 from suspension_sim.vehicle import VehicleStage  # noqa: E402
 
 DURATION_S = 60.0
-BLOCK_SIZES = (500, 5000)
+BLOCK_SIZES = (500, 1000, 5000)
 REPEATS = 3
 
 

@@ -2,10 +2,11 @@
 # SI units, ISO 8855 axes (x forward, y left, z up), corners FL, FR, RL, RR.
 # Each section is validated by its node's schema (unknown keys are an error).
 
-# Shared by every node (ROS 2 wildcard section): the one sample step of the pipeline.
-/**:
-  ros__parameters:
-    dt: 0.001                  # s (1 kHz)
+# The sample step dt (0.001 s) is every node's default. To change it, set it once for all
+# nodes in a wildcard section:   /**:  {ros__parameters: {dt: 0.002}}
+# (the CLI also propagates road_profile.dt to the other stages). Measured with rclpy Kilted:
+# once a params file has a /** section, its node sections win over a command-line `-p` for
+# the same key, which is why this default file has none.
 
 road_profile:
   ros__parameters:

@@ -115,6 +115,11 @@ def _material_from_mapping(source, name: str, data) -> Material:
     return Material(name=name, description=str(data.get('description', '')), **values)
 
 
+#: libyaml's safe loader when PyYAML was built with it (same resolver and constructors as
+#: ``yaml.safe_load``, so the same values; the parsing runs in C, ~10x faster).
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def _read_yaml(path: Path):
     try:
         text = path.read_text()
@@ -123,7 +128,7 @@ def _read_yaml(path: Path):
     except OSError as exc:
         raise InputFileError(path, f'cannot read material file ({exc.strerror})') from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as exc:
         raise InputFileError(path, f'not valid YAML ({exc})') from None
 
