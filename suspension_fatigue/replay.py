@@ -24,6 +24,8 @@ def recorded_params(bag, overrides: Sequence[str] = (), params_path: Optional[st
     """The parameters a bag was recorded with (``BAG/params.yaml``), or ``params_path``."""
     from .config import load_pipeline_params
     bag = Path(bag)
+    if not bag.exists():
+        raise InputFileError(bag, 'no such bag (a directory written by `run`, or an .mcap file)')
     if params_path is None:
         candidate = bag / 'params.yaml' if bag.is_dir() else bag.parent / 'params.yaml'
         if not candidate.exists():
