@@ -57,6 +57,10 @@ __all__ = [
 ]
 
 #: rosbag2 metadata.yaml format version written (Jazzy and later).
+#: libyaml's C emitter when PyYAML has it (same YAML, ~10x faster than the Python emitter:
+#: the recorder writes metadata.yaml and one offered-QoS document per topic).
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
 METADATA_VERSION = 9
 #: Seconds between forced flushes: SIGKILL loses at most this much data (plus one write).
 DEFAULT_FLUSH_PERIOD = 0.5
@@ -232,7 +236,7 @@ def qos_profile(reliability: str = 'reliable', durability: str = 'volatile',
 def _qos_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
     if not profiles:
         return ''
-    return yaml.safe_dump([dict(p) for p in profiles], sort_keys=False,
+    return yaml.dump([dict(p) for p in profiles], Dumper=_YAML_DUMPER, sort_keys=False,
                           default_flow_style=False).strip()
 
 
@@ -305,7 +309,8 @@ def _metadata_document(mcap_name: str, topics: Sequence[TopicInfo]) -> Dict[str,
 
 def _write_metadata(directory: Path, mcap_name: str, topics: Sequence[TopicInfo]) -> None:
     tmp = directory / 'metadata.yaml.tmp'
-    tmp.write_text(yaml.safe_dump(_metadata_document(mcap_name, topics), sort_keys=False))
+    tmp.write_text(yaml.dump(_metadata_document(mcap_name, topics), Dumper=_YAML_DUMPER,
+                             sort_keys=False))
     os.replace(tmp, directory / 'metadata.yaml')
 
 
