@@ -48,6 +48,13 @@ class OfflinePipeline:
                  stress_model=None):
         if start not in START_POINTS:
             raise ParameterError('--from', 'one of ' + ', '.join(START_POINTS), start)
+        from threadpoolctl import threadpool_limits
+        # Built with one BLAS thread, as the nodes build them (a matrix exponential or solve
+        # rounds differently with BLAS threads): replay then matches the live run bit for bit.
+        with threadpool_limits(limits=1):
+            self._build(params, start, keep, stress_model)
+
+    def _build(self, params, start, keep, stress_model):
         from fatigue_node.pipeline import FatigueStage
         from fatigue_node.stress import stress_model_from_params
         from suspension_sim.mounts_stage import MountForceStage
@@ -99,12 +106,15 @@ class OfflinePipeline:
 
     def run(self, blocks: Iterable[Block],
             progress: Optional[Callable[[float], None]] = None) -> PipelineResult:
-        """Feed every block, finish the fatigue stage and return the result."""
-        for block in blocks:
-            self.feed(block)
-            if progress is not None:
-                progress(float(block.t[-1]))
-        return self.finish()
+        """Feed every block, finish the fatigue stage and return the result (one BLAS
+        thread, as the nodes run)."""
+        from threadpoolctl import threadpool_limits
+        with threadpool_limits(limits=1):
+            for block in blocks:
+                self.feed(block)
+                if progress is not None:
+                    progress(float(block.t[-1]))
+            return self.finish()
 
     def finish(self) -> PipelineResult:
         residue = self.params['fatigue'].get('residue', 'half')

@@ -23,6 +23,10 @@ USER_ERRORS = (SuspensionFatigueError, InvalidParameterValueException,
 def run_node(factory: Callable[[], object], name: str, args=None,
              spin: Optional[Callable[[object], None]] = None) -> int:
     """Create the node with ``factory()`` and spin it (or call ``spin(node)``); exit code."""
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread per node process (small products; threads would only contend).
+    limiter = threadpool_limits(limits=1)
     rclpy.init(args=args)
     node = None
     try:
@@ -38,3 +42,4 @@ def run_node(factory: Callable[[], object], name: str, args=None,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        limiter.restore_original_limits()

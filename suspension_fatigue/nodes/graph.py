@@ -63,6 +63,19 @@ def _ensure_localhost_discovery(env=os.environ) -> None:
 
 
 def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
+                    **kwargs) -> Dict:
+    """Run the graph in this process; see :func:`_run_one_process` for the arguments.
+
+    BLAS runs on one thread: the stages' matrix products are small, and BLAS threads only
+    contend with the executor and DDS threads on this 2-core class of machine (measured ~20 %
+    faster); every path (nodes, replay, studies) does the same, so they round alike.
+    """
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1):
+        return _run_one_process(params, out_dir, progress, **kwargs)
+
+
+def _run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
                     stall_timeout: float = 30.0, record: bool = True,
                     executor_kind: str = 'events', road_source=None) -> Dict:
     """Run the graph in this process; return the fatigue stage's summary (dict).
