@@ -26,9 +26,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Dict, Optional
 
-import yaml
-
 from msg_tools.errors import InputFileError, ParameterError
+from msg_tools.params import read_yaml_file
 
 __all__ = ['Material', 'load_material', 'bundled_materials', 'DEFAULT_MATERIAL',
            'BUNDLED_FILE']
@@ -115,24 +114,6 @@ def _material_from_mapping(source, name: str, data) -> Material:
     return Material(name=name, description=str(data.get('description', '')), **values)
 
 
-#: libyaml's safe loader when PyYAML was built with it (same resolver and constructors as
-#: ``yaml.safe_load``, so the same values; the parsing runs in C, ~10x faster).
-_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
-
-
-def _read_yaml(path: Path):
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(path, 'no such material file') from None
-    except OSError as exc:
-        raise InputFileError(path, f'cannot read material file ({exc.strerror})') from None
-    try:
-        return yaml.load(text, Loader=_SAFE_LOADER)
-    except yaml.YAMLError as exc:
-        raise InputFileError(path, f'not valid YAML ({exc})') from None
-
-
 def _materials_in(path: Path, doc) -> Dict[str, Material]:
     if isinstance(doc, dict) and 'materials' in doc:
         table = doc['materials']
@@ -147,7 +128,7 @@ def _materials_in(path: Path, doc) -> Dict[str, Material]:
 
 def bundled_materials() -> Dict[str, Material]:
     """The bundled materials by name."""
-    return _materials_in(BUNDLED_FILE, _read_yaml(BUNDLED_FILE))
+    return _materials_in(BUNDLED_FILE, read_yaml_file(BUNDLED_FILE, 'material'))
 
 
 def load_material(spec: str = DEFAULT_MATERIAL) -> Material:
@@ -176,7 +157,7 @@ def load_material(spec: str = DEFAULT_MATERIAL) -> Material:
         not Path(spec).exists() else (spec, '', '')
     path = Path(path_part)
     if path.suffix.lower() in ('.yaml', '.yml') or path.exists():
-        table = _materials_in(path, _read_yaml(path))
+        table = _materials_in(path, read_yaml_file(path, 'material'))
         if name:
             if name not in table:
                 raise InputFileError(path, f'no material {name!r}; has ' + ', '.join(table))

@@ -23,7 +23,7 @@ import yaml
 from .errors import InputFileError, ParameterError
 
 __all__ = ['Param', 'ParamSchema', 'load_params_file', 'apply_overrides', 'parse_override',
-           'node_section']
+           'node_section', 'read_yaml_file', 'section_from_file']
 
 
 @dataclass(frozen=True)
@@ -198,22 +198,34 @@ class ParamSchema:
         return '\n'.join(rows)
 
 
+#: libyaml's safe loader when PyYAML was built with it (same resolver and constructors as
+#: ``yaml.safe_load``, so the same values; the parsing runs in C, ~10x faster).
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+def read_yaml_file(path, kind: str):
+    """Parse a YAML file; a missing, unreadable or invalid file is an InputFileError that
+    names the path and the ``kind`` of file (``'params'``, ``'material'``, ``'mounts'``)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputFileError(path, f'no such {kind} file') from None
+    except OSError as exc:
+        raise InputFileError(path, f'cannot read {kind} file ({exc.strerror})') from None
+    try:
+        return yaml.load(text, Loader=_SAFE_LOADER)
+    except yaml.YAMLError as exc:
+        raise InputFileError(path, f'not valid YAML ({exc})') from None
+
+
 def load_params_file(path) -> Dict[str, Dict[str, Any]]:
     """Read a ROS 2 params YAML into ``{node_name: {key: value}}``.
 
     Accepts ``node: {ros__parameters: {...}}`` and the wildcard section ``/**``.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(path, 'no such params file') from None
-    except OSError as exc:
-        raise InputFileError(path, f'cannot read params file ({exc.strerror})') from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputFileError(path, f'not valid YAML ({exc})') from None
+    doc = read_yaml_file(path, 'params')
     if doc is None:
         return {}
     if not isinstance(doc, dict):
@@ -228,6 +240,12 @@ def load_params_file(path) -> Dict[str, Dict[str, Any]]:
             raise InputFileError(path, f'{node}.ros__parameters: expected a mapping')
         out.setdefault(name, {}).update(params)
     return out
+
+
+def section_from_file(path, schema: 'ParamSchema') -> Dict[str, Any]:
+    """The validated section ``schema.node_name`` of the params file ``path`` (a node that
+    shares another node's section, e.g. the fatigue node the component geometry)."""
+    return schema.validate(node_section(load_params_file(path), schema.node_name))
 
 
 def node_section(tree: Mapping[str, Mapping[str, Any]], node_name: str) -> Dict[str, Any]:

@@ -76,13 +76,8 @@ class StudyPlan:
 
 def load_mount_variants(path) -> List[MountVariant]:
     """Read mount variants from YAML: a list of ``{name: ..., <mount_force key>: value}``."""
-    import yaml
-    try:
-        doc = yaml.safe_load(open(path).read())
-    except FileNotFoundError:
-        raise InputFileError(path, 'no such mounts file') from None
-    except yaml.YAMLError as exc:
-        raise InputFileError(path, f'not valid YAML ({exc})') from None
+    from msg_tools.params import read_yaml_file
+    doc = read_yaml_file(path, 'mounts')
     if isinstance(doc, dict) and 'mounts' in doc:
         doc = doc['mounts']
     if not isinstance(doc, list) or not doc:
@@ -265,11 +260,12 @@ def _run_scenario(task) -> List[Dict[str, Any]]:
 
 def _point_motion(body: np.ndarray, mounts_stage) -> Dict[str, float]:
     """rms vertical displacement and acceleration of the component CG's body point."""
-    cg = np.asarray(mounts_stage.component.cg, dtype=float)
-    x, y = cg[0], cg[1]
-    # columns: t, heave, pitch, roll, rates..., accs (architecture.md)
-    z = body[:, 1] - x * body[:, 2] + y * body[:, 3]
-    a = body[:, 7] - x * body[:, 8] + y * body[:, 9]
+    x, y = (float(v) for v in mounts_stage.component.cg[:2])
+    col = mounts_stage.input_channels.index          # the body-motion channels
+    # small angles, ISO 8855: vertical motion of (x, y) = heave - x pitch + y roll
+    z = body[:, col('heave')] - x * body[:, col('pitch')] + y * body[:, col('roll')]
+    a = (body[:, col('heave_acc')] - x * body[:, col('pitch_acc')] +
+         y * body[:, col('roll_acc')])
     return {'rms_point_displacement_m': float(np.sqrt(np.mean((z - z.mean()) ** 2))),
             'rms_point_acceleration_m_s2': float(np.sqrt(np.mean(a ** 2)))}
 

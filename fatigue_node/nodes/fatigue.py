@@ -77,13 +77,11 @@ NODE_NAME = 'fatigue'
 def _mount_section(params: Mapping[str, Any], mount_params: Optional[Mapping[str, Any]]):
     if mount_params is not None:
         return dict(mount_params)
+    from msg_tools.params import section_from_file
     from suspension_sim.component import MOUNT_FORCE_SCHEMA
-    from msg_tools.params import load_params_file, node_section
-    values = {}
     if params['mount_params_file']:
-        values = node_section(load_params_file(params['mount_params_file']),
-                              MOUNT_FORCE_SCHEMA.node_name)
-    return MOUNT_FORCE_SCHEMA.validate(values)
+        return section_from_file(params['mount_params_file'], MOUNT_FORCE_SCHEMA)
+    return MOUNT_FORCE_SCHEMA.validate({})
 
 
 class FatigueNode(Node):

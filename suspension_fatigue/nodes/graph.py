@@ -7,8 +7,8 @@ last sample. Flow control (``msg_tools.nodes.flow``) keeps every queue bounded, 
 lost at any real-time factor.
 
 Several processes: the same nodes as console scripts with one params file; this process
-watches the graph, starts the source with ``road_profile/start`` once every pipeline topic has
-matched, and listens to ``fatigue/damage`` for the result.
+starts the source with ``road_profile/start`` once every writer of the pipeline reports (on
+/diagnostics) that its readers have matched, and listens to ``fatigue/damage`` for the result.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional
 
 import rclpy
 from rclpy.context import Context
@@ -27,17 +27,7 @@ from rclpy.parameter import Parameter
 
 from msg_tools.errors import SuspensionFatigueError
 
-__all__ = ['GraphError', 'parameter_overrides', 'run_one_process', 'run_multi_process',
-           'PIPELINE_TOPICS']
-
-#: Topic -> (publisher node, subscriber nodes) of the pipeline (for graph matching checks).
-PIPELINE_TOPICS = {
-    '/road/profile': ('road_profile', ('vehicle_sim', 'recorder')),
-    '/vehicle/body_motion': ('vehicle_sim', ('mount_force', 'recorder')),
-    '/mounts/forces': ('mount_force', ('fatigue', 'recorder')),
-    '/fatigue/damage': ('fatigue', ('recorder',)),
-    '/pipeline/ack': (None, ('road_profile',)),
-}
+__all__ = ['GraphError', 'parameter_overrides', 'run_one_process', 'run_multi_process']
 
 
 class GraphError(SuspensionFatigueError, RuntimeError):
@@ -212,11 +202,12 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     from diagnostic_msgs.msg import DiagnosticArray, KeyValue
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
     from msg_tools.blocks import from_block
+    from msg_tools.nodes.common import DIAGNOSTICS_QOS, PIPELINE_QOS
+    from msg_tools.nodes.flow import ACK_QOS
 
     env = dict(os.environ if env is None else env)
     _ensure_localhost_discovery(env)
@@ -232,6 +223,7 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
     tree['mount_force']['vehicle_params_file'] = str(params_file)
     tree['fatigue']['mount_params_file'] = str(params_file)
     import yaml
+    # rclpy cannot type an empty list in a params file: leave those keys to their defaults.
     params_file.write_text(yaml.safe_dump(
         {n: {'ros__parameters': {k: v for k, v in s.items() if v != []}}
          for n, s in tree.items()}, sort_keys=False))
@@ -250,10 +242,8 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                 env=env, stdout=logs[exe], stderr=subprocess.STDOUT)
         node = Node('graph_monitor', context=ctx)
         damage: List = []
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                         reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(Float64MultiArray, '/fatigue/damage',
-                                 lambda m: damage.append(from_block(m)), qos)
+                                 lambda m: damage.append(from_block(m)), PIPELINE_QOS)
         acks: Dict[str, float] = {}
 
         def on_ack(msg):
@@ -261,15 +251,13 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
                 acks[msg.key] = max(float(msg.value), acks.get(msg.key, float('-inf')))
             except ValueError:
                 pass
-        node.create_subscription(KeyValue, '/pipeline/ack', on_ack, qos)
+        node.create_subscription(KeyValue, '/pipeline/ack', on_ack, ACK_QOS)
         diag: Dict[str, Dict[str, str]] = {}
 
         def on_diag(msg):
             for st in msg.status:
                 diag[st.name] = {kv.key: kv.value for kv in st.values}
-        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                                            reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, DIAGNOSTICS_QOS)
         extra = 1 if record else 0
         # Writer-side matches each node reports (a reader seeing a writer does not prove the
         # writer sees the reader): without them the first blocks could be lost downstream.
@@ -289,15 +277,11 @@ def run_multi_process(params, out_dir: Optional[Path], progress: Optional[Callab
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         deadline = time.monotonic() + discovery_timeout
-        expected = dict(PIPELINE_TOPICS)
-        if not record:
-            expected = {t: (p, tuple(s for s in subs if s != 'recorder'))
-                        for t, (p, subs) in expected.items() if t != '/fatigue/damage'}
+        # road/profile itself is gated by the source (min_subscribers).
         while True:
             executor.spin_once(timeout_sec=0.05)
             _check_alive(procs, log_dir)
-            if _graph_matched(node, expected) and writers_matched() and \
-                    start.service_is_ready():
+            if writers_matched() and start.service_is_ready():
                 break
             if time.monotonic() > deadline:
                 raise GraphError(f'the node graph did not match within {discovery_timeout:g} s')
@@ -354,16 +338,3 @@ def _check_alive(procs, log_dir) -> None:
             except OSError:
                 pass
             raise GraphError(f'node {exe} exited with code {p.returncode}:\n{tail}')
-
-
-def _graph_matched(node, expected) -> bool:
-    """Every pipeline topic has its publisher and subscribers in the graph (as seen here)."""
-    for topic, (pub, subs) in expected.items():
-        if pub is not None:
-            pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
-            if pub not in pubs:
-                return False
-        seen = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
-        if not set(subs) <= seen:
-            return False
-    return True

@@ -90,10 +90,10 @@ class MountForceNode(StreamNodeMixin, Node):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         self.params = declare_schema(self, MOUNT_FORCE_SCHEMA)
         if vehicle_params is None and self.params['vehicle_params_file']:
-            from msg_tools.params import load_params_file, node_section
+            from msg_tools.params import section_from_file
             from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA
-            vehicle_params = VEHICLE_SIM_SCHEMA.validate(node_section(
-                load_params_file(self.params['vehicle_params_file']), 'vehicle_sim'))
+            vehicle_params = section_from_file(self.params['vehicle_params_file'],
+                                               VEHICLE_SIM_SCHEMA)
         self.stage = stage if stage is not None else MountForceStage(
             self.params, self.params['dt'], vehicle_params)
         self.dt = self.stage.dt
