@@ -1,7 +1,7 @@
 """ament_python packaging for suspension_fatigue (see package.xml for the ROS metadata)."""
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = 'suspension_fatigue'
 
@@ -16,6 +16,13 @@ NODES = {
     'replay': 'msg_tools.nodes.replay:main',
 }
 
+# Compiled kernels (rainflow, equivalent stress): plain C on the buffer protocol, no numpy
+# headers. optional=True: without a C compiler the install still succeeds and fatigue_node
+# falls back to its numpy implementations (same cycles, slower). -ffp-contract=off: no fused
+# multiply-adds, so the equivalent stress is bit-identical to the numpy expression.
+KERNELS = Extension('fatigue_node._kernels', ['fatigue_node/_kernels.c'],
+                    extra_compile_args=['-O2', '-ffp-contract=off'], optional=True)
+
 setup(
     name=package_name,
     version='0.1.0',
@@ -26,7 +33,8 @@ setup(
         ('share/' + package_name + '/config', sorted(glob('config/*'))),
     ],
     install_requires=['setuptools'],
-    zip_safe=True,
+    ext_modules=[KERNELS],
+    zip_safe=False,
     maintainer='suspension_fatigue maintainers',
     maintainer_email='maintainers@suspension-fatigue.invalid',
     description='Fatigue life of vehicle-mounted components from road to rainflow, on ROS 2.',

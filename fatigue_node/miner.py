@@ -29,8 +29,8 @@ import numpy as np
 
 from msg_tools.errors import BlockError, ParameterError, StateError
 
-from .rainflow import (RESIDUE_RULES, StreamingRainflow, _process_many,
-                       _provisional_half_many, empty_cycles)
+from .rainflow import RESIDUE_RULES, empty_cycles
+from .rainflow_bank import RainflowBank
 from .sn import SNCurve
 
 __all__ = ['MinerDamage', 'RainflowMatrix', 'life_from_damage']
@@ -182,16 +182,19 @@ class MinerDamage:
     sn : SNCurve
     matrix_bin_width : float
         Range and mean bin width of the rainflow matrices [Pa].
+    rainflow_backend : {'auto', 'compiled', 'numpy'}
+        Rainflow implementation (:class:`~fatigue_node.rainflow_bank.RainflowBank`): the same
+        cycles either way; 'auto' takes the C kernels when they are built.
     """
 
-    def __init__(self, probe_names: Sequence[str], sn: SNCurve, matrix_bin_width: float = 1e6):
+    def __init__(self, probe_names: Sequence[str], sn: SNCurve, matrix_bin_width: float = 1e6,
+                 rainflow_backend: str = 'auto'):
         self.probe_names = tuple(probe_names)
         if not self.probe_names:
             raise ParameterError('probe_names', 'at least one probe', self.probe_names)
         self.sn = sn
         P = len(self.probe_names)
-        self.counters = [StreamingRainflow() for _ in range(P)]
-        self._residue_cache: dict = {}              # flat residues between blocks (rainflow)
+        self.rainflow = RainflowBank(P, rainflow_backend)
         # Closed cycles are kept as full and half (ASTM start rule) parts: the repeated-history
         # rule supersedes the half cycles.
         self.closed_full = np.zeros(P)              # damage of closed full cycles [-]
@@ -215,7 +218,7 @@ class MinerDamage:
 
     @property
     def samples(self) -> int:
-        return self.counters[0].n
+        return self.rainflow.samples
 
     @property
     def closed(self) -> np.ndarray:
@@ -299,7 +302,7 @@ class MinerDamage:
         if self.final is not None:
             raise StateError('MinerDamage.process: the stream has been finished')
         if s.shape[0]:
-            self._account_many(*_process_many(self.counters, s, self._residue_cache))
+            self._account_many(*self.rainflow.process(s))
         return self.closed
 
     def _process_checked_provisional(self, s: np.ndarray):
@@ -313,10 +316,10 @@ class MinerDamage:
         if self.final is not None:
             raise StateError('MinerDamage.process: the stream has been finished')
         if s.shape[0]:
-            cycles, owner = _process_many(self.counters, s, self._residue_cache)
+            cycles, owner = self.rainflow.process(s)
         else:
             cycles, owner = empty_cycles(), np.zeros(0, dtype=np.int64)
-        res, res_owner = _provisional_half_many(self.counters)
+        res, res_owner = self.rainflow.provisional_half()
         nc = cycles.shape[0]
         both = np.empty((nc + res.shape[0], 3))
         both[:nc] = cycles[:, :3]
@@ -330,7 +333,7 @@ class MinerDamage:
         """Cycles ending the stream now would add for probe ``p``."""
         if self.final is not None:
             return empty_cycles()
-        return self.counters[p].provisional(residue)
+        return self.rainflow.counter(p).provisional(residue)
 
     def provisional(self, residue: str = 'half') -> np.ndarray:
         """Damage if the stream ended now, per probe [-]: closed cycles plus the residue as
@@ -338,7 +341,7 @@ class MinerDamage:
         if self.final is not None:
             return self.final.copy()
         if residue == 'half':
-            cycles, owner = _provisional_half_many(self.counters)
+            cycles, owner = self.rainflow.provisional_half()
             return self.closed + np.bincount(owner, weights=self.sn.cycle_damage(cycles),
                                              minlength=self.n_probes)
         out = self.closed_full.copy() if residue == 'repeat' else self.closed
@@ -364,8 +367,8 @@ class MinerDamage:
             raise ParameterError('residue', 'one of ' + ', '.join(RESIDUE_RULES), residue)
         if self.final is not None:
             raise StateError('MinerDamage.finish: already finished')
-        for p, rf in enumerate(self.counters):
-            self._account(p, rf.finish(residue))
+        for p, cycles in enumerate(self.rainflow.finish(residue)):
+            self._account(p, cycles)
         if residue == 'repeat':
             self.half_cycles[:] = 0.0       # superseded by the closed loop's full cycles
             final = self.closed_full.copy()
@@ -378,7 +381,7 @@ class MinerDamage:
     def get_state(self) -> dict:
         return {'kind': _STATE_KIND, 'version': _STATE_VERSION,
                 'probe_names': list(self.probe_names),
-                'counters': [rf.get_state() for rf in self.counters],
+                'counters': self.rainflow.get_state(),
                 'closed_full': self.closed_full.tolist(),
                 'closed_half': self.closed_half.tolist(),
                 'full_cycles': self.full_cycles.tolist(),
@@ -395,9 +398,7 @@ class MinerDamage:
         if tuple(state['probe_names']) != self.probe_names:
             raise StateError('MinerDamage.set_state: probes ' + ','.join(state['probe_names'])
                              + ' differ from ' + ','.join(self.probe_names))
-        for rf, s in zip(self.counters, state['counters']):
-            rf.set_state(s)
-        self._residue_cache.clear()
+        self.rainflow.set_state(state['counters'])
         self._pending = []
         self._pending_rows = 0
         self.closed_full = np.asarray(state['closed_full'], dtype=float)

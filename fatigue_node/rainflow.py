@@ -126,7 +126,9 @@ def _remove_local_cycles(si: np.ndarray, sv: np.ndarray, min_fraction: float = 0
         Z, Y, X = R[:-2], R[1:-1], R[2:]
         a, b, c = sv[1:-2], sv[2:-1], sv[3:]
         extreme = np.where(a > b, c >= a, c <= a)
-        hit = np.flatnonzero((Z > Y) & (Y <= X) & extreme) + 1      # j of pair (j, j+1)
+        # Y > 0: a zero range (two equal reversals in a row, only after an underflowed slope
+        # product) has no direction for the extreme test; the stack handles it.
+        hit = np.flatnonzero((Z > Y) & (Y <= X) & (Y > 0.0) & extreme) + 1   # pair (j, j+1)
         if hit.size == 0:
             break
         x1, x2 = sv[hit], sv[hit + 1]
@@ -178,7 +180,7 @@ def _remove_local_cycles_grouped(si: np.ndarray, sv: np.ndarray, grp: np.ndarray
         R = np.abs(v[1:] - v[:-1])
         Z, Y, X = R[:-2], R[1:-1], R[2:]
         a, b, c = v[1:-2], v[2:-1], v[3:]
-        hit = (Z > Y) & (Y <= X) & np.where(a > b, c >= a, c <= a)
+        hit = (Z > Y) & (Y <= X) & (Y > 0.0) & np.where(a > b, c >= a, c <= a)
         hit = np.flatnonzero(hit) + 1              # j of pair (j, j+1)
         if hit.size == 0:
             break

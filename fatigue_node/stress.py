@@ -112,6 +112,19 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
     return _equivalent_kernel(s[..., 0], s[..., 1], s[..., 2], method)
 
 
+#: Method codes of the C kernel ``fatigue_node._kernels.equivalent_stress``.
+_METHOD_CODE = {'signed_von_mises': 0, 'max_abs_principal': 1}
+
+
+def _compiled():
+    """The C kernels (:mod:`fatigue_node._kernels`), or None when they were not built."""
+    try:
+        from . import _kernels
+    except ImportError:
+        return None
+    return _kernels
+
+
 def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
     """Signed von Mises or absolute-maximum principal stress from the components [Pa].
 
@@ -291,6 +304,12 @@ class StressModel:
             k = STRESS_COMPONENTS.index(component)
             return _product(f, self._HC[:, k * P:(k + 1) * P])
         c = _product(f, self._HC)
+        kernels = _compiled()
+        if kernels is not None:
+            # The C kernel: the same operations on the product's rows, one pass, no copies.
+            out = np.empty((f.shape[0], P))
+            kernels.equivalent_stress(c, f.shape[0], P, _METHOD_CODE[method], out)
+            return out
         # One copy into component-major contiguous blocks: the kernel's element-wise passes
         # then run as single loops instead of one short loop per row (same floats).
         comp = np.empty((3, f.shape[0], P))

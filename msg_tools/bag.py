@@ -47,7 +47,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from .errors import InputFileError, ParameterError
-from .params import Param, ParamSchema
+from .mcap_read import iter_raw_messages
+from .params import _SAFE_LOADER, Param, ParamSchema
 
 __all__ = [
     'BagWriter', 'BagMessage', 'RecoveryReport', 'TopicInfo', 'recover_bag', 'read_bag',
@@ -244,7 +245,7 @@ def _parse_qos_yaml(text: str) -> List[Dict[str, Any]]:
     if not text:
         return []
     try:
-        value = yaml.safe_load(text)
+        value = yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError:
         return []
     return list(value) if isinstance(value, list) else []
@@ -473,7 +474,7 @@ def _bag_files(path) -> Tuple[Path, Path]:
     meta = path / 'metadata.yaml'
     if meta.is_file():
         try:
-            doc = yaml.safe_load(meta.read_text())
+            doc = yaml.load(meta.read_text(), Loader=_SAFE_LOADER)     # libyaml: ~10x faster
             names = doc['rosbag2_bagfile_information']['relative_file_paths']
         except (yaml.YAMLError, KeyError, TypeError):
             names = []
@@ -710,19 +711,30 @@ def read_bag(path, topics: Optional[Sequence[str]] = None,
     decode : bool
         False: ``data`` is the raw CDR bytes; True: a message decoded by ``mcap_ros2`` from the
         bag's own schema (attribute access like an rclpy message).
+
+    Raw reading goes through :func:`msg_tools.mcap_read.iter_raw_messages` (same messages and
+    order as the ``mcap`` library, which it falls back to for compressed or unusual files).
     """
     _, mcap_path = _bag_files(path)
+    selected = list(topics) if topics is not None else None
     with open(mcap_path, 'rb') as f:
-        reader, _ = _open_reader(mcap_path, f)
-        selected = list(topics) if topics is not None else None
         if decode:
+            reader, _ = _open_reader(mcap_path, f)
             for _schema, channel, message, decoded in reader.iter_decoded_messages(
                     topics=selected, log_time_order=True):
                 yield BagMessage(channel.topic, int(message.log_time), decoded)
-        else:
+            return
+
+        def library() -> Iterator[Tuple[str, int, bytes]]:
+            # What the fast reader hands over to (compressed chunks, no summary -> the
+            # InputFileError of _open_reader, ...): the mcap library's reader, same order.
+            reader, _ = _open_reader(mcap_path, f)
             for _schema, channel, message in reader.iter_messages(topics=selected,
                                                                   log_time_order=True):
-                yield BagMessage(channel.topic, int(message.log_time), bytes(message.data))
+                yield channel.topic, int(message.log_time), bytes(message.data)
+
+        for topic, log_time_ns, data in iter_raw_messages(f, selected, fallback=library):
+            yield BagMessage(topic, log_time_ns, data)
 
 
 def bag_info(path) -> Dict[str, Any]:

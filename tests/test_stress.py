@@ -167,3 +167,22 @@ def test_from_validated_schemas_uses_mount_geometry():
     np.testing.assert_allclose(m2.probe_xy[0], [0.25 - mp['mount_inset'] + 0.015,
                                                 0.15 - mp['mount_inset']])
     assert not np.allclose(m2.H, m.H)
+
+
+@pytest.mark.parametrize('method', ['signed_von_mises', 'max_abs_principal'])
+def test_compiled_equivalent_is_bit_identical_to_numpy(method, monkeypatch):
+    """The C kernel does the numpy expression's operations in its order (no FMA)."""
+    from fatigue_node import stress as S
+    if S._compiled() is None:
+        pytest.skip('C kernels not built')
+    m = stress_model_from_params({}, {})
+    f = np.random.default_rng(5).standard_normal((700, len(m.force_channels))) * 300.0
+    f[3] = 0.0                                  # zero stress: +0 sign rule
+    got = m.equivalent(f, method)
+    monkeypatch.setattr(S, '_compiled', lambda: None)
+    ref = m.equivalent(f, method)
+    np.testing.assert_array_equal(got, ref)
+    assert np.array_equal(np.signbit(got), np.signbit(ref))
+    # and both against the textbook formula on the tensor
+    t = m.tensor(f)
+    np.testing.assert_allclose(got, equivalent_stress(t, method), rtol=1e-12, atol=1e-6)
