@@ -336,11 +336,15 @@ static PyObject *welch_segments(PyObject *self, PyObject *args)
             for (Py_ssize_t i = 0; i < n; i++)
                 for (Py_ssize_t p = 0; p < P; p++) mean[p] += seg[i * P + p];
             for (Py_ssize_t p = 0; p < P; p++) mean[p] /= (double)n;
+            /* transpose in tiles of 8 samples x all probes: contiguous writes per probe */
             double *o = out + s * P * n;
-            for (Py_ssize_t i = 0; i < n; i++) {
-                const double *row = seg + i * P;
-                double wi = w[i];
-                for (Py_ssize_t p = 0; p < P; p++) o[p * n + i] = (row[p] - mean[p]) * wi;
+            for (Py_ssize_t i0 = 0; i0 < n; i0 += 8) {
+                Py_ssize_t i1 = i0 + 8 < n ? i0 + 8 : n;
+                for (Py_ssize_t p = 0; p < P; p++) {
+                    double mp = mean[p];
+                    double *op = o + p * n;
+                    for (Py_ssize_t i = i0; i < i1; i++) op[i] = (seg[i * P + p] - mp) * w[i];
+                }
             }
         }
         free(mean);

@@ -18,13 +18,13 @@ whichever the back end, so checkpoints move freely between them.
 """
 from __future__ import annotations
 
-import importlib
 from typing import List, Optional
 
 import numpy as np
 
 from msg_tools.errors import ParameterError
 
+from . import compiled
 from .rainflow import StreamingRainflow, _process_many, _provisional_half_many, empty_cycles
 
 __all__ = ['RainflowBank', 'BACKENDS', 'default_backend']
@@ -33,17 +33,9 @@ __all__ = ['RainflowBank', 'BACKENDS', 'default_backend']
 BACKENDS = ('auto', 'compiled', 'numpy')
 
 
-def compiled_kernels():
-    """The C extension :mod:`fatigue_node._kernels`, or None when it was not built."""
-    try:
-        return importlib.import_module('fatigue_node._kernels')
-    except ImportError:
-        return None
-
-
 def default_backend() -> str:
     """``'compiled'`` when the C kernels are built, else ``'numpy'``."""
-    return 'numpy' if compiled_kernels() is None else 'compiled'
+    return 'numpy' if compiled.kernels() is None else 'compiled'
 
 
 class RainflowBank:
@@ -71,7 +63,7 @@ class RainflowBank:
         self.backend = backend
         self.P = int(n_signals)
         if backend == 'compiled':
-            self._k = compiled_kernels()
+            self._k = compiled.kernels()
             self._reset_arrays(16)
         else:
             self._counters = [StreamingRainflow() for _ in range(self.P)]

@@ -35,6 +35,7 @@ from scipy.special import gammaln
 
 from msg_tools.errors import ParameterError, StateError
 
+from . import compiled
 from .materials import Material
 
 __all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_damage',
@@ -89,6 +90,8 @@ class StreamingWelch:
         self._store = np.empty((n + self.BATCH_SEGMENTS * self.step, self.P))
         self._rows = 0
         self._groups: list = []            # segments completed by each process() call, pending
+        self._worker = None                # thread of the compiled batches (created on use)
+        self._pending: list = []           # their futures, in order
         self._vlen = 0                     # rows an eager estimator would hold in its buffer
 
     @property
@@ -125,6 +128,10 @@ class StreamingWelch:
         total = sum(self._groups)
         if total:
             n, step = self.nperseg, self.step
+            kernels = compiled.kernels()
+            if kernels is not None:
+                self._flush_compiled(kernels, total)
+                return
             # (total, n, P) view of the overlapping segments, no copy.
             view = sliding_window_view(self._store[:(total - 1) * step + n], n, axis=0)
             view = view[::step].transpose(0, 2, 1)
@@ -147,11 +154,52 @@ class StreamingWelch:
             self._rows = left
         self._groups = []
 
+    def _flush_compiled(self, kernels, total: int) -> None:
+        """:meth:`_flush` with the C kernels around the FFT, on a worker thread.
+
+        The batch's rows go to one worker thread (the store buffer itself is handed over; a
+        new one takes the leftover rows), which removes each segment's mean and applies the
+        window into probe-major segments (a contiguous FFT axis), transforms them, and adds
+        |X|^2, scaled, call by call to the PSD sum. The kernels and the FFT release the GIL,
+        so this overlaps the caller's work on another core. One worker, batches in order:
+        the same floating-point operations in the same order as doing it here;
+        :meth:`_wait` joins before the PSD or the state is read.
+        """
+        n, step = self.nperseg, self.step
+        store, rows, groups = self._store, self._rows, self._groups
+        left = rows - total * step
+        self._store = np.empty_like(store)
+        self._store[:left] = store[total * step:rows]
+        self._rows = left
+        self._groups = []
+        if self._worker is None:
+            from concurrent.futures import ThreadPoolExecutor
+            self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='welch')
+        self._pending.append(self._worker.submit(self._accumulate, kernels, store, rows,
+                                                 total, groups))
+
+    def _accumulate(self, kernels, store, rows, total, groups) -> None:
+        n, step, P = self.nperseg, self.step, self.P
+        seg = np.empty((total, P, n))
+        kernels.welch_segments(store, rows, P, total, n, step, self._win, seg)
+        spec = np.fft.rfft(seg, axis=2)
+        nf = spec.shape[2]
+        counts = np.array(groups, dtype=np.int64)
+        kernels.welch_accumulate(spec, total, P, nf, counts, self._scale,
+                                 nf - 2 if n % 2 == 0 else nf - 1, self._psd_sum)
+
+    def _wait(self) -> None:
+        """Join the worker's pending batches (re-raising what failed there)."""
+        pending, self._pending = self._pending, []
+        for fut in pending:
+            fut.result()
+
     def psd(self) -> Optional[np.ndarray]:
         """Mean periodogram [unit^2/Hz], shape (nperseg // 2 + 1, P); None before a segment."""
         if self.segments == 0:
             return None
         self._flush()
+        self._wait()
         return self._psd_sum / self.segments
 
     def mean(self) -> np.ndarray:
@@ -160,6 +208,7 @@ class StreamingWelch:
 
     def get_state(self) -> dict:
         self._flush()
+        self._wait()
         return {'kind': _STATE_KIND, 'P': self.P, 'fs': self.fs, 'nperseg': self.nperseg,
                 'buf': self._store[:self._rows].tolist(), 'psd_sum': self._psd_sum.tolist(),
                 'segments': self.segments, 'n': self.n, 'sum': self._sum.tolist()}
@@ -168,6 +217,7 @@ class StreamingWelch:
         if state.get('kind') != _STATE_KIND or state['P'] != self.P or \
                 state['nperseg'] != self.nperseg or state['fs'] != self.fs:
             raise StateError('StreamingWelch.set_state: state of another PSD estimator')
+        self._wait()
         buf = np.asarray(state['buf'], dtype=float).reshape(-1, self.P)
         self._store = np.empty((max(buf.shape[0], self.nperseg)
                                 + self.BATCH_SEGMENTS * self.step, self.P))

@@ -35,6 +35,8 @@ import numpy as np
 
 from msg_tools.errors import ParameterError
 
+from . import compiled
+
 __all__ = ['StressModel', 'STRESS_COMPONENTS', 'EQUIVALENT_METHODS', 'equivalent_stress',
            'force_channel_names', 'stress_model_from_params', 'FATIGUE_STRESS_DEFAULTS']
 
@@ -114,15 +116,6 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
 
 #: Method codes of the C kernel ``fatigue_node._kernels.equivalent_stress``.
 _METHOD_CODE = {'signed_von_mises': 0, 'max_abs_principal': 1}
-
-
-def _compiled():
-    """The C kernels (:mod:`fatigue_node._kernels`), or None when they were not built."""
-    try:
-        from . import _kernels
-    except ImportError:
-        return None
-    return _kernels
 
 
 def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
@@ -304,7 +297,7 @@ class StressModel:
             k = STRESS_COMPONENTS.index(component)
             return _product(f, self._HC[:, k * P:(k + 1) * P])
         c = _product(f, self._HC)
-        kernels = _compiled()
+        kernels = compiled.kernels()
         if kernels is not None:
             # The C kernel: the same operations on the product's rows, one pass, no copies.
             out = np.empty((f.shape[0], P))

@@ -6,8 +6,10 @@ import pytest
 import rainflow
 from hypothesis import given, settings, strategies as st
 
-from fatigue_node import rainflow_bank
-from fatigue_node.rainflow_bank import RainflowBank, compiled_kernels
+from fatigue_node import compiled
+from fatigue_node.rainflow_bank import RainflowBank
+
+compiled_kernels = compiled.kernels
 from msg_tools.errors import ParameterError
 
 needs_c = pytest.mark.skipif(compiled_kernels() is None, reason='C kernels not built')
@@ -129,7 +131,7 @@ def test_bad_arguments():
 
 
 def test_compiled_unavailable_is_a_clear_error(monkeypatch):
-    monkeypatch.setattr(rainflow_bank, 'compiled_kernels', lambda: None)
+    monkeypatch.setattr(compiled, 'kernels', lambda: None)
     assert RainflowBank(2).backend == 'numpy'
     with pytest.raises(ParameterError, match='not built'):
         RainflowBank(2, 'compiled')

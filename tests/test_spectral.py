@@ -11,19 +11,51 @@ from fatigue_node.spectral import (StreamingWelch, dirlik_damage, dirlik_pdf, go
                                    narrow_band_damage, spectral_moments)
 
 
-def test_streaming_welch_equals_scipy_any_split():
+@pytest.mark.parametrize('kernels', ['compiled', 'numpy'])
+@pytest.mark.parametrize('nperseg', [256, 255])
+def test_streaming_welch_equals_scipy_any_split(kernels, nperseg, monkeypatch):
+    from fatigue_node import compiled
+    if kernels == 'numpy':
+        monkeypatch.setattr(compiled, 'kernels', lambda: None)
+    elif compiled.kernels() is None:
+        pytest.skip('C kernels not built')
     rng = np.random.default_rng(0)
     x = rng.standard_normal((5000, 2)) + 3.0
-    w = StreamingWelch(2, 100.0, 256)
+    w = StreamingWelch(2, 100.0, nperseg)
     i = 0
     while i < len(x):
         m = int(rng.integers(1, 700))
         w.process(x[i:i + m])
         i += m
-    f, P = ss.welch(x, fs=100.0, nperseg=256, axis=0)
+    f, P = ss.welch(x, fs=100.0, nperseg=nperseg, axis=0)
     np.testing.assert_allclose(w.frequencies, f)
     np.testing.assert_allclose(w.psd(), P, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(w.mean(), x.mean(axis=0))
+
+
+def test_streaming_welch_compiled_equals_numpy_for_any_flush_batching(monkeypatch):
+    """Both implementations sum the periodograms call by call: identical to rounding, and each
+    is independent of when the batches are flushed (a state round trip flushes early)."""
+    from fatigue_node import compiled
+    if compiled.kernels() is None:
+        pytest.skip('C kernels not built')
+    x = np.random.default_rng(4).standard_normal((20000, 3)) * 1e6
+    sizes = [1000] * 20
+
+    def run(flush_every):
+        w = StreamingWelch(3, 1000.0, 1024)
+        i = 0
+        for j, m in enumerate(sizes):
+            w.process(x[i:i + m])
+            i += m
+            if flush_every and j % flush_every == 0:
+                w.get_state()
+        return w.psd()
+
+    a, b = run(0), run(3)
+    np.testing.assert_array_equal(a, b)
+    monkeypatch.setattr(compiled, 'kernels', lambda: None)
+    np.testing.assert_allclose(run(0), a, rtol=1e-12)
 
 
 def _process(n, band, fs, seed, scale=100e6, mean=0.0):

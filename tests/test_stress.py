@@ -172,14 +172,14 @@ def test_from_validated_schemas_uses_mount_geometry():
 @pytest.mark.parametrize('method', ['signed_von_mises', 'max_abs_principal'])
 def test_compiled_equivalent_is_bit_identical_to_numpy(method, monkeypatch):
     """The C kernel does the numpy expression's operations in its order (no FMA)."""
-    from fatigue_node import stress as S
-    if S._compiled() is None:
+    from fatigue_node import compiled
+    if compiled.kernels() is None:
         pytest.skip('C kernels not built')
     m = stress_model_from_params({}, {})
     f = np.random.default_rng(5).standard_normal((700, len(m.force_channels))) * 300.0
     f[3] = 0.0                                  # zero stress: +0 sign rule
     got = m.equivalent(f, method)
-    monkeypatch.setattr(S, '_compiled', lambda: None)
+    monkeypatch.setattr(compiled, 'kernels', lambda: None)
     ref = m.equivalent(f, method)
     np.testing.assert_array_equal(got, ref)
     assert np.array_equal(np.signbit(got), np.signbit(ref))
