@@ -11,6 +11,8 @@
   <maintainer email="maintainers@suspension-fatigue.invalid">suspension_fatigue maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- the optional C kernels (fatigue_node/_kernels.c) build against the Python headers -->
+  <build_depend>python3-dev</build_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -8,7 +8,8 @@
     (sensor_msgs/JointState: road -> vehicle -> mounts -> fatigue, one ack per sample).
 
 Prints the real-time factors and their ratios; last line one JSON object.
-Usage: python bench/graph.py [--duration S] [--baseline-duration S]
+Each of (a) and (c) runs ``--repeat`` times (after a 1 s warm-up run); the median is reported.
+Usage: python bench/graph.py [--duration S] [--baseline-duration S] [--repeat N]
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -153,10 +155,16 @@ def bench_per_sample_baseline(duration):
     return duration / wall
 
 
+def _fmt(values) -> str:
+    return ', '.join(f'{v:.0f}' for v in values)
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0)
     ap.add_argument('--baseline-duration', type=float, default=2.0)
+    ap.add_argument('--repeat', type=int, default=3,
+                    help='runs of (a) and (c); the median is reported (default 3)')
     args = ap.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
@@ -165,21 +173,31 @@ def main(argv=None) -> dict:
     try:
         # Warm-up: the plate FE influence matrix is built (and cached) once per process.
         bench_one_process(1.0, tmp / 'warm')
-        rtf_one, s_one, bag = bench_one_process(args.duration, tmp)
-        print(f'(a) one-process graph:   {rtf_one:8.1f}x real time  ({args.duration:g} s at 1 kHz)')
+        runs = [bench_one_process(args.duration, tmp / f'one_{i}') for i in range(args.repeat)]
+        rtfs_one = [r[0] for r in runs]
+        rtf_one = statistics.median(rtfs_one)
+        _, s_one, bag = runs[0]
+        print(f'(a) one-process graph:   {rtf_one:8.1f}x real time  ({args.duration:g} s at 1 kHz; '
+              f'median of {_fmt(rtfs_one)})')
         rtf_multi, r_multi = bench_multi_process(args.duration, tmp)
         print(f'(b) multi-process graph: {rtf_multi:8.1f}x real time (streaming; '
               f"{r_multi['total_wall_s']:.1f} s wall with start-up and discovery)")
-        rtf_replay, s_rep = bench_replay(bag, 'body_motion')
-        rtf_replay_road, _ = bench_replay(bag, 'road')
+        reps = [bench_replay(bag, 'body_motion') for _ in range(args.repeat)]
+        rtfs_replay = [r[0] for r in reps]
+        rtf_replay, s_rep = statistics.median(rtfs_replay), reps[0][1]
+        rtfs_road = [bench_replay(bag, 'road')[0] for _ in range(args.repeat)]
+        rtf_replay_road = statistics.median(rtfs_road)
         same = all(s_rep['probes'][k]['damage'] == v['damage'] for k, v in s_one['probes'].items())
-        print(f'(c) offline replay:      {rtf_replay:8.1f}x real time from body motion, '
-              f'{rtf_replay_road:.1f}x from the road (identical damage: {same})')
+        print(f'(c) offline replay:      {rtf_replay:8.1f}x real time from body motion '
+              f'(median of {_fmt(rtfs_replay)}), {rtf_replay_road:.1f}x from the road (median of '
+              f'{_fmt(rtfs_road)}; identical damage: {same})')
         rtf_base = bench_per_sample_baseline(args.baseline_duration)
         print(f'(d) one JointState per sample: {rtf_base:8.2f}x real time '
               f'({args.baseline_duration:g} s)')
         result = {
             'duration_s': args.duration, 'sample_rate_hz': 1000.0,
+            'repeat': args.repeat, 'one_process_rtf_runs': rtfs_one,
+            'replay_body_motion_rtf_runs': rtfs_replay, 'replay_road_rtf_runs': rtfs_road,
             'one_process_rtf': rtf_one, 'multi_process_rtf': rtf_multi,
             'multi_process_total_wall_s': r_multi['total_wall_s'],
             'replay_body_motion_rtf': rtf_replay, 'replay_road_rtf': rtf_replay_road,

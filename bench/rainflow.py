@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 import rainflow  # noqa: E402
 
 from fatigue_node.rainflow import StreamingRainflow, extract_cycles  # noqa: E402
+from fatigue_node.rainflow_bank import RainflowBank, default_backend  # noqa: E402
 
 
 def _best(fn, repeat):
@@ -52,10 +53,23 @@ def main(n: int = 1_000_000, block: int = 10_000) -> dict:
     result = {'samples': n, 'cycles': len(ref), 'rainflow_package_s': t_ref,
               'fatigue_node_s': t_ours, 'fatigue_node_blocks_s': t_blocks, 'block': block,
               'ratio': t_ref / t_ours, 'ratio_blocks': t_ref / t_blocks, 'same_cycles': same}
-    print(f'rainflow {rainflow.__version__}: {t_ref:.3f} s; fatigue_node: {t_ours:.3f} s '
+    print(f'rainflow {rainflow.__version__}: {t_ref:.3f} s; fatigue_node numpy: {t_ours:.3f} s '
           f'(whole), {t_blocks:.3f} s ({block}-sample blocks); {len(ref)} cycles, '
           f'identical: {same}')
-    print(f'ratio {t_ref / t_ours:.1f}x (whole), {t_ref / t_blocks:.1f}x (blocks)')
+    print(f'numpy path: {t_ref / t_ours:.1f}x (whole), {t_ref / t_blocks:.1f}x (blocks)')
+    if default_backend() == 'compiled':
+        # The back end the fatigue stage uses: the C kernel (RainflowBank), in the same blocks.
+        def bank():
+            b = RainflowBank(1, 'compiled')
+            parts = [b.process(x[a:a + block, None])[0] for a in range(0, n, block)]
+            return np.vstack(parts + b.finish('half'))
+
+        t_c, ours_c = _best(bank, 3)
+        same_c = bool(np.array_equal(np.asarray(ref, dtype=float), ours_c))   # same order too
+        result.update(compiled_blocks_s=t_c, ratio_compiled_blocks=t_ref / t_c,
+                      same_cycles_compiled=same_c)
+        print(f'C kernel ({block}-sample blocks): {t_c:.3f} s, {t_ref / t_c:.1f}x; identical '
+              f'cycles in the same order: {same_c}')
     print(json.dumps(result))
     return result
 

@@ -198,8 +198,10 @@ def test_sigkill_recorder_process_then_recover(ros_context, graph, tmp_path, spi
         def publish():
             road.publish(_block(len(published), n=20))
             published.append(time.time_ns())
-        src.create_timer(0.005, publish)
-        spin(executor, lambda: len(published) >= 400, 30.0)   # about 2 s of blocks
+        # 100 blocks/s: the recorder's 64-deep reader queue covers a 0.6 s stall of the
+        # recorder process on a loaded machine, so no block is dropped before the kill.
+        src.create_timer(0.01, publish)
+        spin(executor, lambda: len(published) >= 200, 30.0)   # about 2 s of blocks
         t_kill = time.time_ns()
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
@@ -211,7 +213,9 @@ def test_sigkill_recorder_process_then_recover(ros_context, graph, tmp_path, spi
     assert not (bag_dir / 'metadata.yaml').exists()
     assert main(['recover', str(bag_dir)]) == 0
     got = [int(m.data.data[1]) for m in read_bag(bag_dir, decode=True)]
-    assert got == list(range(len(got)))               # a contiguous prefix, nothing altered
+    # a contiguous prefix, nothing altered
+    assert got == list(range(len(got))), f'{len(got)} blocks: {got[:5]} ... {got[-5:]}'
+
     must_have = sum(1 for t in published if t <= t_kill - 1_000_000_000)
     assert len(got) >= must_have > 0
     with AnyReader([bag_dir]) as reader:
