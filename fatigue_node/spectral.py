@@ -188,6 +188,14 @@ class StreamingWelch:
         kernels.welch_accumulate(spec, total, P, nf, counts, self._scale,
                                  nf - 2 if n % 2 == 0 else nf - 1, self._psd_sum)
 
+    def __getstate__(self) -> dict:
+        # Copy/pickle: join the worker first; the copy starts its own worker when it needs one.
+        self._wait()
+        state = self.__dict__.copy()
+        state['_worker'] = None
+        state['_pending'] = []
+        return state
+
     def _wait(self) -> None:
         """Join the worker's pending batches (re-raising what failed there)."""
         pending, self._pending = self._pending, []

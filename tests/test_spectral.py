@@ -58,6 +58,19 @@ def test_streaming_welch_compiled_equals_numpy_for_any_flush_batching(monkeypatc
     np.testing.assert_allclose(run(0), a, rtol=1e-12)
 
 
+def test_streaming_welch_copies_and_pickles_with_batches_in_flight():
+    import copy
+    import pickle
+    x = np.random.default_rng(6).standard_normal((40000, 2))
+    w = StreamingWelch(2, 1000.0, 256)
+    w.process(x[:30000])                   # several batches handed to the worker
+    for other in (copy.deepcopy(w), pickle.loads(pickle.dumps(w))):
+        other.process(x[30000:])
+        ref = StreamingWelch(2, 1000.0, 256)
+        ref.process(x)
+        np.testing.assert_allclose(other.psd(), ref.psd(), rtol=1e-12)
+
+
 def _process(n, band, fs, seed, scale=100e6, mean=0.0):
     b, a = ss.butter(4, band, btype='band', fs=fs)
     y = ss.lfilter(b, a, np.random.default_rng(seed).standard_normal(n))
