@@ -16,12 +16,14 @@ NODES = {
     'replay': 'msg_tools.nodes.replay:main',
 }
 
-# Compiled kernels (rainflow, equivalent stress): plain C on the buffer protocol, no numpy
+# Compiled kernels (rainflow, stress, Welch): plain C on the buffer protocol, no numpy
 # headers. optional=True: without a C compiler the install still succeeds and fatigue_node
-# falls back to its numpy implementations (same cycles, slower). -ffp-contract=off: no fused
-# multiply-adds, so the equivalent stress is bit-identical to the numpy expression.
+# falls back to its numpy implementations (same cycles, slower). -O3: vectorised loops;
+# -ffp-contract=off: no fused multiply-adds but the explicit fma() calls, so results do not
+# depend on what the compiler chose to fuse; -fno-math-errno: sqrt vectorises (errno unused).
 KERNELS = Extension('fatigue_node._kernels', ['fatigue_node/_kernels.c'],
-                    extra_compile_args=['-O2', '-ffp-contract=off'], optional=True)
+                    extra_compile_args=['-O3', '-ffp-contract=off', '-fno-math-errno'],
+                    optional=True)
 
 setup(
     name=package_name,

@@ -5,10 +5,12 @@
  *   fatigue_node/rainflow.py (reversals with plateaus collapsed onto their last sample, the
  *   three-point stack with the starting point kept in the residue), for P signals in lockstep;
  *   the state lives in caller-owned arrays (fatigue_node/rainflow_bank.py).
- * - equivalent_stress: signed von Mises or absolute-maximum principal stress from the
- *   component-major product columns [sxx(P) | syy(P) | sxy(P)], the same floating-point
- *   operations in the same order as fatigue_node/stress.py:_equivalent_kernel (built with
- *   -ffp-contract=off: no fused multiply-adds, so the results are bit-identical to numpy's).
+ * - stress_equivalent: the influence product f H^T and the signed von Mises or absolute-maximum
+ *   principal stress of every probe, fused per sample (no (n, 3P) intermediate); the product
+ *   accumulates in force-channel order with fma(), so every CPU gives the same bits (the
+ *   FMA-capable clone is vectorised); the equivalent stress does the operations of
+ *   fatigue_node/stress.py:_equivalent_kernel in its order (the file is built with
+ *   -ffp-contract=off: no other fused operations).
  *
  * - welch_segments / welch_accumulate: the per-segment work of fatigue_node/spectral.py's
  *   streaming Welch estimator around the FFT (mean removal and window; |X|^2, scaling and the
@@ -251,58 +253,6 @@ static PyObject *provisional_half(PyObject *self, PyObject *args)
     return PyLong_FromSsize_t(nc);
 }
 
-/* equivalent_stress(c, n, P, method, out): c (n, 3P) rows [sxx(P) | syy(P) | sxy(P)] [Pa];
- * method 0 signed von Mises, 1 absolute-maximum principal; out (n, P). */
-static PyObject *equivalent_stress(PyObject *self, PyObject *args)
-{
-    PyObject *oc, *oout;
-    Py_ssize_t n, P;
-    int method;
-    if (!PyArg_ParseTuple(args, "OnniO", &oc, &n, &P, &method, &oout))
-        return NULL;
-    if (n < 0 || P < 1 || method < 0 || method > 1) {
-        PyErr_SetString(PyExc_ValueError, "equivalent_stress: bad size or method");
-        return NULL;
-    }
-    buf_t b[2];
-    memset(b, 0, sizeof b);
-    if (get_buf(oc, &b[0], 'd', 0, n * 3 * P, "components") ||
-        get_buf(oout, &b[1], 'd', 1, n * P, "out")) {
-        release(b, 2);
-        return NULL;
-    }
-    const double *c = b[0].view.buf;
-    double *out = b[1].view.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double *sx = c + i * 3 * P, *sy = sx + P, *txy = sy + P;
-        double *o = out + i * P;
-        if (method == 0) {
-            for (Py_ssize_t j = 0; j < P; j++) {
-                double a = sx[j], bb = sy[j], t = txy[j];
-                double trace = (a + bb) + 0.0;
-                double vm = a * a;
-                vm -= a * bb;
-                vm += bb * bb;
-                vm += (3.0 * t) * t;
-                if (vm < 0.0) vm = 0.0;                 /* np.maximum(vm, 0.0) */
-                o[j] = copysign(sqrt(vm), trace);
-            }
-        } else {
-            for (Py_ssize_t j = 0; j < P; j++) {
-                double a = sx[j], bb = sy[j], t = txy[j];
-                double trace = (a + bb) + 0.0;
-                double r = copysign(hypot(0.5 * (a - bb), t), trace);
-                o[j] = r + 0.5 * trace;
-            }
-        }
-    }
-    Py_END_ALLOW_THREADS
-    release(b, 2);
-    Py_RETURN_NONE;
-}
-
-
 /* welch_segments(store, rows, P, total, n, step, win, out): the detrended (constant), windowed
  * segments s = 0..total-1 of store (rows, P), segment s being rows s*step .. s*step+n-1, laid
  * out probe-major for a contiguous FFT: out[s, p, i] = (x[s*step+i, p] - mean_sp) * win[i],
@@ -435,10 +385,153 @@ static PyObject *welch_accumulate(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+
+/* The fused stress kernel: per sample, the components c = f_i HC (F force channels, 3P
+ * component-major columns [sxx(P) | syy(P) | sxy(P)]) accumulated in k order with fused
+ * multiply-adds (fma(): the same bits on every CPU; vectorised where the CPU has FMA, see
+ * target_clones), then the equivalent stress of each probe as in equivalent_stress. */
+#define STRESS_TILE 16
+
+/* Components of rows i0 .. i0+R-1 (R = 1 or 2: two rows share the influence loads and give
+ * the FMA units independent chains); c holds R x 3P values. Each element is the same fma()
+ * chain in k order whatever R is, so a row's bits do not depend on its neighbours. */
+static inline __attribute__((always_inline)) void
+stress_components(const double *f, const double *HC, Py_ssize_t i0, int R, Py_ssize_t F,
+                  Py_ssize_t W, double *c)
+{
+    const double *f0 = f + i0 * F, *f1 = f0 + F;
+    Py_ssize_t jb = 0;
+    for (; jb + STRESS_TILE <= W; jb += STRESS_TILE) {
+        double a0[STRESS_TILE], a1[STRESS_TILE];
+        for (int jj = 0; jj < STRESS_TILE; jj++) { a0[jj] = 0.0; a1[jj] = 0.0; }
+        if (R == 2) {
+            for (Py_ssize_t k = 0; k < F; k++) {
+                const double x0 = f0[k], x1 = f1[k];
+                const double *h = HC + k * W + jb;
+                for (int jj = 0; jj < STRESS_TILE; jj++) {
+                    a0[jj] = fma(x0, h[jj], a0[jj]);
+                    a1[jj] = fma(x1, h[jj], a1[jj]);
+                }
+            }
+            for (int jj = 0; jj < STRESS_TILE; jj++) c[W + jb + jj] = a1[jj];
+        } else {
+            for (Py_ssize_t k = 0; k < F; k++) {
+                const double x0 = f0[k];
+                const double *h = HC + k * W + jb;
+                for (int jj = 0; jj < STRESS_TILE; jj++) a0[jj] = fma(x0, h[jj], a0[jj]);
+            }
+        }
+        for (int jj = 0; jj < STRESS_TILE; jj++) c[jb + jj] = a0[jj];
+    }
+    for (; jb < W; jb++) {
+        for (int r = 0; r < R; r++) {
+            const double *fr = f0 + r * F;
+            double a = 0.0;
+            for (Py_ssize_t k = 0; k < F; k++) a = fma(fr[k], HC[k * W + jb], a);
+            c[r * W + jb] = a;
+        }
+    }
+}
+
+static inline __attribute__((always_inline)) void
+stress_rows_body(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F, Py_ssize_t P,
+                 int method, double *out, double *c)
+{
+    const Py_ssize_t W = 3 * P;
+    for (Py_ssize_t i0 = 0; i0 < n; i0 += 2) {
+        int R = i0 + 1 < n ? 2 : 1;
+        stress_components(f, HC, i0, R, F, W, c);
+        for (int r = 0; r < R; r++) {
+            const double *sx = c + r * W, *sy = sx + P, *txy = sy + P;
+            double *o = out + (i0 + r) * P;
+            if (method == 0) {
+                for (Py_ssize_t j = 0; j < P; j++) {
+                    double a = sx[j], bb = sy[j], t = txy[j];
+                    double trace = (a + bb) + 0.0;
+                    double vm = a * a;
+                    vm -= a * bb;
+                    vm += bb * bb;
+                    vm += (3.0 * t) * t;
+                    vm = vm < 0.0 ? 0.0 : vm;
+                    o[j] = copysign(sqrt(vm), trace);
+                }
+            } else {
+                for (Py_ssize_t j = 0; j < P; j++) {
+                    double a = sx[j], bb = sy[j], t = txy[j];
+                    double trace = (a + bb) + 0.0;
+                    o[j] = copysign(hypot(0.5 * (a - bb), t), trace) + 0.5 * trace;
+                }
+            }
+        }
+    }
+}
+
+/* The body compiled twice: for CPUs with AVX2 + FMA (fma() becomes vectorised vfmadd) and
+ * plain x86-64 (fma() is libm's, correctly rounded too: the same bits, slower). */
+__attribute__((target("avx2,fma")))
+static void stress_rows_fma(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F,
+                            Py_ssize_t P, int method, double *out, double *c)
+{
+    stress_rows_body(f, HC, n, F, P, method, out, c);
+}
+
+static void stress_rows_plain(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F,
+                              Py_ssize_t P, int method, double *out, double *c)
+{
+    stress_rows_body(f, HC, n, F, P, method, out, c);
+}
+
+static int have_fma(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return 0;
+#endif
+}
+
+/* stress_equivalent(f, n, F, HC, P, method, out): forces f (n, F) [N], HC (F, 3P) [Pa/N],
+ * method 0 signed von Mises, 1 absolute-maximum principal; out (n, P) [Pa]. */
+static PyObject *stress_equivalent(PyObject *self, PyObject *args)
+{
+    PyObject *of, *oh, *oout;
+    Py_ssize_t n, F, P;
+    int method;
+    if (!PyArg_ParseTuple(args, "OnnOniO", &of, &n, &F, &oh, &P, &method, &oout))
+        return NULL;
+    if (n < 0 || F < 1 || P < 1 || method < 0 || method > 1) {
+        PyErr_SetString(PyExc_ValueError, "stress_equivalent: bad size or method");
+        return NULL;
+    }
+    buf_t b[3];
+    memset(b, 0, sizeof b);
+    if (get_buf(of, &b[0], 'd', 0, n * F, "forces") ||
+        get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
+        get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
+        release(b, 3);
+        return NULL;
+    }
+    double *c = NULL;
+    Py_BEGIN_ALLOW_THREADS
+    c = malloc(sizeof(double) * 6 * P);
+    if (c) {
+        if (have_fma())
+            stress_rows_fma(b[0].view.buf, b[1].view.buf, n, F, P, method, b[2].view.buf, c);
+        else
+            stress_rows_plain(b[0].view.buf, b[1].view.buf, n, F, P, method, b[2].view.buf, c);
+        free(c);
+    }
+    Py_END_ALLOW_THREADS
+    release(b, 3);
+    if (!c) return PyErr_NoMemory();
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"rainflow_block", rainflow_block, METH_VARARGS, "Rainflow of P signals, one block."},
     {"provisional_half", provisional_half, METH_VARARGS, "Residue half cycles if ended now."},
-    {"equivalent_stress", equivalent_stress, METH_VARARGS, "Equivalent stress from components."},
+    {"stress_equivalent", stress_equivalent, METH_VARARGS, "Fused stress product + equivalent."},
     {"welch_segments", welch_segments, METH_VARARGS, "Detrended, windowed Welch segments."},
     {"welch_accumulate", welch_accumulate, METH_VARARGS, "Sum of periodograms per group."},
     {NULL, NULL, 0, NULL}
@@ -446,7 +539,7 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_kernels",
-    "Compiled kernels of fatigue_node (rainflow, equivalent stress).", -1, methods,
+    "Compiled kernels of fatigue_node (rainflow, stress, Welch).", -1, methods,
     NULL, NULL, NULL, NULL
 };
 

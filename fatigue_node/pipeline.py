@@ -21,7 +21,7 @@ from .materials import load_material
 from .miner import MinerDamage, life_from_damage
 from .rainflow import RESIDUE_RULES
 from .sn import MEAN_STRESS_METHODS, SN_EXTENSIONS, SNCurve
-from .spectral import StreamingWelch, dirlik_damage, narrow_band_damage
+from .spectral import StreamingWelch, dirlik_damage, narrow_band_damage, spectral_moments
 from .stress import StressModel
 
 __all__ = ['FATIGUE_SCHEMA', 'FatigueStage', 'LIFE_CAP_H', 'damage_channels']
@@ -361,9 +361,11 @@ class FatigueStage:
         mean = self.welch.mean()
         T = self.duration_s
         out = {}
+        M = spectral_moments(f, G)                 # every probe at once
         for i, p in enumerate(self.probe_names):
-            dd = dirlik_damage(f, G[:, i], T, self.material, mean[i])
-            nb = narrow_band_damage(f, G[:, i], T, self.material, mean[i])
+            m = {j: float(M[j][i]) for j in M}
+            dd = dirlik_damage(f, G[:, i], T, self.material, mean[i], moments=m)
+            nb = narrow_band_damage(f, G[:, i], T, self.material, mean[i], moments=m)
             out[p] = {'dirlik_damage': dd, 'narrow_band_damage': nb,
                       'static_mean_pa': float(mean[i]),
                       'rainflow_to_dirlik': float(D[i] / dd) if dd > 0 else None}

@@ -239,9 +239,15 @@ class StreamingWelch:
 
 
 def spectral_moments(f, G, orders=(0, 1, 2, 4)) -> dict:
-    """``m_j = int f^j G(f) df`` (trapezoid) for each order j; f [Hz], G one-sided."""
+    """``m_j = int f^j G(f) df`` (trapezoid) for each order j; f [Hz], G one-sided.
+
+    ``G`` of shape (n,) gives floats; of shape (n, P) (one PSD per column) arrays of shape (P,).
+    """
     f = np.asarray(f, dtype=float)
     G = np.asarray(G, dtype=float)
+    if G.ndim == 2:
+        fj = f[:, None]
+        return {j: np.trapezoid(fj ** j * G, f, axis=0) for j in orders}
     return {j: float(np.trapezoid(f ** j * G, f)) for j in orders}
 
 
@@ -289,7 +295,8 @@ def _check(f, G):
     return f, G
 
 
-def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0) -> float:
+def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0,
+                  moments: Optional[dict] = None) -> float:
     """Dirlik damage [-] of ``duration_s`` seconds of a process with one-sided PSD ``G(f)``.
 
     Parameters
@@ -303,9 +310,15 @@ def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0
         Basquin constants and S_u (Goodman on ``mean``).
     mean : float
         Static mean stress [Pa].
+    moments : dict, optional
+        ``{0: m0, 1: m1, 2: m2, 4: m4}`` of ``G`` already computed (:func:`spectral_moments`
+        or its vectorised form for many PSDs); ``f`` and ``G`` are then not read.
     """
-    f, G = _check(f, G)
-    m = spectral_moments(f, G)
+    if moments is None:
+        f, G = _check(f, G)
+        m = spectral_moments(f, G)
+    else:
+        m = moments
     if m[0] <= 0 or m[2] <= 0 or m[4] <= 0:
         return 0.0
     k = -1.0 / material.fatigue_strength_exponent
@@ -317,10 +330,14 @@ def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0
     return nu_p * duration_s * _prefactor(material, goodman_factor(mean, material), k) * ESk
 
 
-def narrow_band_damage(f, G, duration_s: float, material: Material, mean: float = 0.0) -> float:
+def narrow_band_damage(f, G, duration_s: float, material: Material, mean: float = 0.0,
+                       moments: Optional[dict] = None) -> float:
     """Narrow-band (Rayleigh) damage [-]; arguments as :func:`dirlik_damage`."""
-    f, G = _check(f, G)
-    m = spectral_moments(f, G, orders=(0, 2))
+    if moments is None:
+        f, G = _check(f, G)
+        m = spectral_moments(f, G, orders=(0, 2))
+    else:
+        m = moments
     if m[0] <= 0 or m[2] <= 0:
         return 0.0
     k = -1.0 / material.fatigue_strength_exponent

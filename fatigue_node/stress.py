@@ -114,7 +114,7 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
     return _equivalent_kernel(s[..., 0], s[..., 1], s[..., 2], method)
 
 
-#: Method codes of the C kernel ``fatigue_node._kernels.equivalent_stress``.
+#: Method codes of the C kernel ``fatigue_node._kernels.stress_equivalent``.
 _METHOD_CODE = {'signed_von_mises': 0, 'max_abs_principal': 1}
 
 
@@ -296,13 +296,16 @@ class StressModel:
         if method == 'component':
             k = STRESS_COMPONENTS.index(component)
             return _product(f, self._HC[:, k * P:(k + 1) * P])
-        c = _product(f, self._HC)
         kernels = compiled.kernels()
         if kernels is not None:
-            # The C kernel: the same operations on the product's rows, one pass, no copies.
+            # The C kernel: product and equivalent stress fused per sample (fma() in channel
+            # order: the same bits on every CPU, within ~1e-16 of the BLAS product).
+            f = np.ascontiguousarray(f, dtype=float)
             out = np.empty((f.shape[0], P))
-            kernels.equivalent_stress(c, f.shape[0], P, _METHOD_CODE[method], out)
+            kernels.stress_equivalent(f, f.shape[0], f.shape[1], self._HC, P,
+                                      _METHOD_CODE[method], out)
             return out
+        c = _product(f, self._HC)
         # One copy into component-major contiguous blocks: the kernel's element-wise passes
         # then run as single loops instead of one short loop per row (same floats).
         comp = np.empty((3, f.shape[0], P))

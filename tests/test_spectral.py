@@ -121,3 +121,19 @@ def test_goodman_on_static_mean():
     assert dirlik_damage(f, G, 100.0, mat, mean=465.5e6) == pytest.approx(d0 * 2 ** k)
     assert dirlik_damage(f, G, 100.0, mat, mean=-300e6) == pytest.approx(d0)
     assert goodman_factor(931e6, mat) == np.inf
+
+
+def test_moments_for_many_psds_match_one_by_one():
+    f = np.linspace(0.0, 50.0, 101)
+    G = np.abs(np.random.default_rng(8).standard_normal((101, 4))) * 1e12
+    many = spectral_moments(f, G)
+    mat = load_material()
+    for i in range(4):
+        one = spectral_moments(f, G[:, i])
+        for j in one:
+            assert many[j][i] == pytest.approx(one[j], rel=1e-13)
+        m = {j: float(many[j][i]) for j in many}
+        assert dirlik_damage(f, G[:, i], 10.0, mat, 1e6, moments=m) == pytest.approx(
+            dirlik_damage(f, G[:, i], 10.0, mat, 1e6), rel=1e-12)
+        assert narrow_band_damage(f, G[:, i], 10.0, mat, moments=m) == pytest.approx(
+            narrow_band_damage(f, G[:, i], 10.0, mat), rel=1e-12)

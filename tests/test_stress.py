@@ -170,19 +170,24 @@ def test_from_validated_schemas_uses_mount_geometry():
 
 
 @pytest.mark.parametrize('method', ['signed_von_mises', 'max_abs_principal'])
-def test_compiled_equivalent_is_bit_identical_to_numpy(method, monkeypatch):
-    """The C kernel does the numpy expression's operations in its order (no FMA)."""
+def test_compiled_fused_stress_matches_numpy_and_is_row_independent(method, monkeypatch):
+    """The C kernel (product and equivalent stress fused, fma() in channel order) agrees with
+    BLAS + the numpy expression to rounding, gives each row the same bits whatever block it is
+    in, and keeps the +0 sign rule for a zero stress."""
     from fatigue_node import compiled
     if compiled.kernels() is None:
         pytest.skip('C kernels not built')
     m = stress_model_from_params({}, {})
     f = np.random.default_rng(5).standard_normal((700, len(m.force_channels))) * 300.0
-    f[3] = 0.0                                  # zero stress: +0 sign rule
+    f[3] = 0.0
     got = m.equivalent(f, method)
+    parts = np.vstack([m.equivalent(f[a:b], method) for a, b in ((0, 1), (1, 250), (250, 700))])
+    np.testing.assert_array_equal(parts, got)
+    assert not np.signbit(got[3]).any() and not got[3].any()
     monkeypatch.setattr(compiled, 'kernels', lambda: None)
     ref = m.equivalent(f, method)
-    np.testing.assert_array_equal(got, ref)
-    assert np.array_equal(np.signbit(got), np.signbit(ref))
-    # and both against the textbook formula on the tensor
+    scale = np.abs(ref).max()
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-13 * scale)
+    # and against the textbook formula on the tensor
     t = m.tensor(f)
-    np.testing.assert_allclose(got, equivalent_stress(t, method), rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(got, equivalent_stress(t, method), rtol=1e-12, atol=1e-13 * scale)
