@@ -16,7 +16,7 @@ NODES = {
     'replay': 'msg_tools.nodes.replay:main',
 }
 
-# Compiled kernels (rainflow, stress, Welch): plain C on the buffer protocol, no numpy
+# Compiled kernels (rainflow, stress, Welch; the modal FOH recurrence): plain C on the buffer protocol, no numpy
 # headers. optional=True: without a C compiler the install still succeeds and fatigue_node
 # falls back to its numpy implementations (same cycles, slower). -O3: vectorised loops;
 # -ffp-contract=off: no fused multiply-adds but the explicit fma() calls, so results do not
@@ -24,6 +24,8 @@ NODES = {
 KERNELS = Extension('fatigue_node._kernels', ['fatigue_node/_kernels.c'],
                     extra_compile_args=['-O3', '-ffp-contract=off', '-fno-math-errno'],
                     optional=True)
+LTI_KERNELS = Extension('suspension_sim._lti_kernels', ['suspension_sim/_lti_kernels.c'],
+                        extra_compile_args=['-O3', '-ffp-contract=off'], optional=True)
 
 setup(
     name=package_name,
@@ -35,7 +37,7 @@ setup(
         ('share/' + package_name + '/config', sorted(glob('config/*'))),
     ],
     install_requires=['setuptools'],
-    ext_modules=[KERNELS],
+    ext_modules=[KERNELS, LTI_KERNELS],
     zip_safe=False,
     maintainer='suspension_fatigue maintainers',
     maintainer_email='maintainers@suspension-fatigue.invalid',

@@ -48,10 +48,10 @@ class OfflinePipeline:
                  stress_model=None):
         if start not in START_POINTS:
             raise ParameterError('--from', 'one of ' + ', '.join(START_POINTS), start)
-        from threadpoolctl import threadpool_limits
+        from msg_tools.blas import one_blas_thread
         # Built with one BLAS thread, as the nodes build them (a matrix exponential or solve
         # rounds differently with BLAS threads): replay then matches the live run bit for bit.
-        with threadpool_limits(limits=1):
+        with one_blas_thread():
             self._build(params, start, keep, stress_model)
 
     def _build(self, params, start, keep, stress_model):
@@ -108,8 +108,8 @@ class OfflinePipeline:
             progress: Optional[Callable[[float], None]] = None) -> PipelineResult:
         """Feed every block, finish the fatigue stage and return the result (one BLAS
         thread, as the nodes run)."""
-        from threadpoolctl import threadpool_limits
-        with threadpool_limits(limits=1):
+        from msg_tools.blas import one_blas_thread
+        with one_blas_thread():
             for block in blocks:
                 self.feed(block)
                 if progress is not None:

@@ -202,11 +202,11 @@ def run_scenario(task: Tuple[Dict, Scenario, List[Placement], List[MountVariant]
     Deterministic for its inputs (seeded road, exact simulation), so any executor gives the
     same rows.
     """
-    from threadpoolctl import threadpool_limits
+    from msg_tools.blas import one_blas_thread
 
     # One BLAS thread: a matrix product's rounding depends on how BLAS splits it over threads,
     # so this is what makes a pool, Dask workers and this process give identical numbers.
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         return _run_scenario(task)
 
 

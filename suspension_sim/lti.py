@@ -305,7 +305,22 @@ class FOHSimulator:
         else:
             M, cols, F = md.CVri, md.out_cols, md.ET
         out = np.empty((k, M.shape[1]))         # fresh: the caller keeps it
-        if md.seg_max:
+        kernel = _compiled_recursion()
+        if kernel is not None:
+            # The recurrence itself, sample by sample in C (one pass, any |lam| < 1 or not):
+            # XI[0] = xi, XI[t] = lam XI[t-1] + Gp u[t-1].
+            XI = self._scratch('xi', k, md.lam.size, complex)
+            XI[0] = xi
+            if k > 1 and md.in_cols is not None:
+                np.matmul(u[:k - 1, md.in_cols], md.Gpi, out=XI.view(float)[1:])
+            elif k > 1:
+                XI[1:] = 0.0
+            kernel(XI, k, md.lam.size, np.ascontiguousarray(md.lam, dtype=complex))
+            np.matmul(XI.view(float), M, out=out)
+            if cols is not None:
+                out += u[:, cols] @ F
+            xi_last = XI[-1]
+        elif md.seg_max:
             # segment by segment, so the work arrays stay in cache between the passes
             L = min(md.seg_max, SCAN_SEGMENT)
             XI = self._scratch('xi', min(L, k), md.lam.size, complex)
@@ -361,6 +376,16 @@ class FOHSimulator:
 
 
 _B01 = np.array([0.0, 1.0])
+
+
+def _compiled_recursion():
+    """``suspension_sim._lti_kernels.modal_recursion`` (built by the install when a C compiler
+    is present), or None: the scan / lfilter paths then do the same recurrence in numpy."""
+    try:
+        from . import _lti_kernels
+    except ImportError:
+        return None
+    return _lti_kernels.modal_recursion
 
 
 def _power_table(log_lam: np.ndarray, size: int) -> np.ndarray:

@@ -121,3 +121,24 @@ def test_long_blocks_span_several_internal_segments(car):
     cuts = [0, 1023, 1024, 1025, 3000, 7001, 9000]
     parts = [sim.step_block(U[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
     assert _rel(np.vstack(parts), y_ref) < 1e-9
+
+
+def test_compiled_recurrence_equals_numpy_scan(car, monkeypatch):
+    """The C recurrence (suspension_sim/_lti_kernels.c) and the numpy scan give the same
+    outputs and states to rounding, in blocks that cut across the scan's segments."""
+    from suspension_sim import lti
+    if lti._compiled_recursion() is None:
+        pytest.skip('C kernels not built')
+    U = _road(5000, seed=13)
+    cuts = [0, 1, 999, 2100, 5000]
+
+    def run():
+        sim = FOHSimulator(car, DT)
+        parts = [sim.step_block(U[a:b], return_states=True) for a, b in zip(cuts[:-1], cuts[1:])]
+        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+
+    Yc, Xc = run()
+    monkeypatch.setattr(lti, '_compiled_recursion', lambda: None)
+    Yn, Xn = run()
+    assert _rel(Yc, Yn) < 1e-11
+    assert _rel(Xc, Xn) < 1e-11

@@ -23,10 +23,11 @@ USER_ERRORS = (SuspensionFatigueError, InvalidParameterValueException,
 def run_node(factory: Callable[[], object], name: str, args=None,
              spin: Optional[Callable[[object], None]] = None) -> int:
     """Create the node with ``factory()`` and spin it (or call ``spin(node)``); exit code."""
-    from threadpoolctl import threadpool_limits
+    from msg_tools.blas import one_blas_thread
 
-    # One BLAS thread per node process (small products; threads would only contend).
-    limiter = threadpool_limits(limits=1)
+    # One BLAS thread per node process (small products; threads would only contend), numpy's
+    # and scipy's BLAS alike.
+    limiter = one_blas_thread()
     rclpy.init(args=args)
     node = None
     try:

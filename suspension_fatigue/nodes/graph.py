@@ -60,8 +60,8 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     contend with the executor and DDS threads on this 2-core class of machine (measured ~20 %
     faster); every path (nodes, replay, studies) does the same, so they round alike.
     """
-    from threadpoolctl import threadpool_limits
-    with threadpool_limits(limits=1):
+    from msg_tools.blas import one_blas_thread
+    with one_blas_thread():
         return _run_one_process(params, out_dir, progress, **kwargs)
 
 

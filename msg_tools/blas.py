@@ -1,0 +1,24 @@
+"""One BLAS thread for every BLAS library the stages use (pure: no rclpy).
+
+numpy and scipy each ship their own OpenBLAS build; scipy's is loaded only when ``scipy.linalg``
+(or a module using it) is first imported. ``threadpoolctl.threadpool_limits`` limits the
+libraries loaded when it is entered, so a limit entered before scipy's BLAS is loaded does not
+reach it: a process that imports scipy inside the limit (e.g. a spawned study worker building
+its first model) would then discretize with two BLAS threads and round differently from one
+that imported scipy before. :func:`one_blas_thread` loads both first.
+"""
+from __future__ import annotations
+
+__all__ = ['one_blas_thread']
+
+
+def one_blas_thread():
+    """``threadpool_limits(limits=1)`` entered after numpy's and scipy's BLAS are loaded.
+
+    Returns the limiter (a context manager; also effective at once, like
+    ``threadpool_limits``): ``with one_blas_thread(): ...``.
+    """
+    import numpy  # noqa: F401  (numpy's OpenBLAS)
+    import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS, loaded by scipy.linalg)
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1)
