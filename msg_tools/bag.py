@@ -26,6 +26,7 @@ from the Python message package's location, then ``AMENT_PREFIX_PATH``, then ``s
 """
 from __future__ import annotations
 
+import functools
 import importlib.util
 import io
 import json
@@ -94,7 +95,14 @@ def normalize_type_name(type_name: str) -> str:
 
 
 def _share_dirs(package: str) -> List[Path]:
-    """Candidate ``<prefix>/share/<package>`` directories, most specific first."""
+    """Candidate ``<prefix>/share/<package>`` directories, most specific first (looked up once
+    per package and ``AMENT_PREFIX_PATH``: a recorder registers a dozen topics at start-up)."""
+    return list(_share_dirs_cached(package, os.environ.get('AMENT_PREFIX_PATH', ''),
+                                   sys.prefix))
+
+
+@functools.lru_cache(maxsize=256)
+def _share_dirs_cached(package: str, ament_prefix_path: str, sys_prefix: str) -> tuple:
     prefixes: List[Path] = []
     try:
         spec = importlib.util.find_spec(package)
@@ -106,17 +114,17 @@ def _share_dirs(package: str) -> List[Path]:
             prefixes.append(parent)
             if len(prefixes) > 6:
                 break
-    for entry in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+    for entry in ament_prefix_path.split(os.pathsep):
         if entry:
             prefixes.append(Path(entry))
-    prefixes.append(Path(sys.prefix))
+    prefixes.append(Path(sys_prefix))
     out, seen = [], set()
     for prefix in prefixes:
         cand = prefix / 'share' / package
         if cand not in seen and cand.is_dir():
             seen.add(cand)
             out.append(cand)
-    return out
+    return tuple(out)
 
 
 def find_interface_file(type_name: str, suffix: str = '.msg') -> Path:
@@ -161,6 +169,18 @@ def _dependencies(text: str, package: str) -> List[str]:
 
 
 def message_definition(type_name: str) -> str:
+    """Full ``ros2msg`` definition text of a message type (see :func:`_message_definition`);
+    cached per type and interface search path."""
+    return _message_definition_cached(normalize_type_name(type_name),
+                                      os.environ.get('AMENT_PREFIX_PATH', ''))
+
+
+@functools.lru_cache(maxsize=256)
+def _message_definition_cached(type_name: str, _ament_prefix_path: str) -> str:
+    return _message_definition(type_name)
+
+
+def _message_definition(type_name: str) -> str:
     """Full ``ros2msg`` definition text of a message type, as rosbag2 stores it in MCAP.
 
     The root type's ``.msg`` text, then every (transitive) dependency once, sorted by name,
@@ -191,8 +211,14 @@ def message_definition(type_name: str) -> str:
 
 
 def type_hash(type_name: str) -> str:
-    """The RIHS01 type hash of ``pkg/msg/Type`` from the installed ``.json`` description."""
-    root = normalize_type_name(type_name)
+    """The RIHS01 type hash of ``pkg/msg/Type`` from the installed ``.json`` description
+    (cached per type and interface search path)."""
+    return _type_hash_cached(normalize_type_name(type_name),
+                             os.environ.get('AMENT_PREFIX_PATH', ''))
+
+
+@functools.lru_cache(maxsize=256)
+def _type_hash_cached(root: str, _ament_prefix_path: str) -> str:
     path = find_interface_file(root, '.json')
     try:
         doc = json.loads(path.read_text())
@@ -235,6 +261,16 @@ def qos_profile(reliability: str = 'reliable', durability: str = 'volatile',
 
 
 def _qos_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
+    """rosbag2's YAML text of offered QoS profiles (cached: a recorder's topics share a few)."""
+    return _qos_yaml_cached(json.dumps([dict(p) for p in profiles]))
+
+
+@functools.lru_cache(maxsize=64)
+def _qos_yaml_cached(key: str) -> str:
+    return _qos_yaml_text(json.loads(key))
+
+
+def _qos_yaml_text(profiles: Sequence[Mapping[str, Any]]) -> str:
     if not profiles:
         return ''
     return yaml.dump([dict(p) for p in profiles], Dumper=_YAML_DUMPER, sort_keys=False,

@@ -43,9 +43,11 @@ def declare_schema(node, schema: ParamSchema, changeable: Iterable[str] = ()) ->
     Raises ParameterError (naming ``node.key``) if the overrides or params file are invalid.
     """
     values = {}
-    for p in schema.params:
-        default = _ros_default(p)
-        param = node.declare_parameter(p.name, default, _descriptor(p))
+    # One declare_parameters call for the whole schema: rclpy then sets them atomically once
+    # instead of once per parameter (a node declares ~20; this was most of its start-up).
+    declared = node.declare_parameters(
+        '', [(p.name, _ros_default(p), _descriptor(p)) for p in schema.params])
+    for p, param in zip(schema.params, declared):
         value = param.value
         if value is None and p.is_array:
             value = list(p.default)
