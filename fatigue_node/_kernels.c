@@ -168,7 +168,8 @@ static PyObject *rainflow_block(PyObject *self, PyObject *args)
     return PyLong_FromSsize_t(nc);
 }
 
-/* provisional_half(n_seen, P, x_last, rv, ri_unused, rlen, cap, out, own, ncap) -> rows written.
+/* provisional_half(n_seen, P, x_last, rv, rlen, cap, out, own, ncap) -> rows written:
+ *   x_last (P,); rv (P, cap); rlen (P,); out (ncap, 3); own (ncap,).
  * Cycles that ending every stream now would add (residue as ASTM half cycles); the last sample
  * (pending point) is pushed on a virtual copy of each stack when n_seen >= 3. */
 static PyObject *provisional_half(PyObject *self, PyObject *args)

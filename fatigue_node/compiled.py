@@ -6,13 +6,16 @@ time (``compiled.kernels()``), so a test can switch the kernels off with monkeyp
 """
 from __future__ import annotations
 
+import functools
 import importlib
 
 __all__ = ['kernels']
 
 
+@functools.lru_cache(maxsize=1)
 def kernels():
-    """The C extension module, or None when it was not built."""
+    """The C extension module, or None when it was not built (looked up once: callers ask
+    per block, and a failed import would otherwise be retried every time)."""
     try:
         return importlib.import_module('fatigue_node._kernels')
     except ImportError:

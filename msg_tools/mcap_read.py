@@ -10,9 +10,10 @@ specification (https://mcap.dev/spec):
 * the summary's Channel records map channel id -> topic, its ChunkIndex records give each
   chunk's log-time range, file offset, length, compression and (``message_index_offsets``
   keys) which channels it holds, so only chunks holding a wanted channel are read;
-* each such chunk is read with one seek + read and its records (opcode u8, length u64, body)
-  are parsed with :func:`struct.unpack_from` on a :class:`memoryview`; a Message record body is
-  channel_id u16, sequence u32, log_time u64, publish_time u64, then the data.
+* each such chunk's records (opcode u8, length u64, body) are walked through a small read
+  window (:func:`_chunk_messages`: other channels' records are skipped unread) and parsed
+  with :func:`struct.unpack_from`; a Message record body is channel_id u16, sequence u32,
+  log_time u64, publish_time u64, then the data.
 
 Order
 -----

@@ -21,6 +21,7 @@ rounding (``bench/sim.py``, ``docs/vehicle.md``).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
@@ -378,9 +379,11 @@ class FOHSimulator:
 _B01 = np.array([0.0, 1.0])
 
 
+@functools.lru_cache(maxsize=1)
 def _compiled_recursion():
     """``suspension_sim._lti_kernels.modal_recursion`` (built by the install when a C compiler
-    is present), or None: the scan / lfilter paths then do the same recurrence in numpy."""
+    is present), or None: the scan / lfilter paths then do the same recurrence in numpy.
+    Looked up once (asked per block)."""
     try:
         from . import _lti_kernels
     except ImportError:
