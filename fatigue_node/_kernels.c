@@ -12,9 +12,15 @@
  *   fatigue_node/stress.py:_equivalent_kernel in its order (the file is built with
  *   -ffp-contract=off: no other fused operations).
  *
+ * - cycle_damage / miner_accumulate: the Miner damage of each rainflow cycle
+ *   (fatigue_node/sn.py) and one block's accounting (fatigue_node/miner.py), the same
+ *   operations in the same order.
+ *
  * - welch_segments / welch_accumulate: the per-segment work of fatigue_node/spectral.py's
  *   streaming Welch estimator around the FFT (mean removal and window; |X|^2, scaling and the
  *   per-call sums).
+ *
+ * - block_check: finite values and a regular time column in one pass.
  *
  * Every function checks the buffers it is given (C-contiguous, item type and size) and raises
  * ValueError naming the argument otherwise; the loops run without the GIL.
@@ -25,6 +31,8 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <pthread.h>
+#include <unistd.h>
 
 typedef struct {
     Py_buffer view;
@@ -70,52 +78,53 @@ static void release(buf_t *bs, int n)
         if (bs[i].held) PyBuffer_Release(&bs[i].view);
 }
 
-/* rainflow_block(x, m, P, k0, x_last, d_last, rv, ri, rlen, cap, cyc, own, head_v, ncap)
- *   x (m, P); x_last, d_last (P,); rv, ri (P, cap); rlen (P,); cyc (ncap, 5); own, head_v (ncap,)
- * Returns the number of cycles written, or raises if ncap or cap would be exceeded. */
-static PyObject *rainflow_block(PyObject *self, PyObject *args)
-{
-    PyObject *ox, *oxl, *odl, *orv, *ori, *orl, *oc, *oo, *oh;
-    Py_ssize_t m, P, cap, ncap;
+typedef struct {
+    const double *x;
+    Py_ssize_t m, P;
     long long k0;
-    if (!PyArg_ParseTuple(args, "OnnLOOOOOnOnOO", &ox, &m, &P, &k0, &oxl, &odl, &orv, &ori,
-                          &orl, &cap, &oc, &ncap, &oo, &oh))
-        return NULL;
-    if (m < 0 || P < 1 || cap < 1 || ncap < 0) {
-        PyErr_SetString(PyExc_ValueError, "rainflow_block: negative size");
-        return NULL;
-    }
-    buf_t b[9];
-    memset(b, 0, sizeof b);
-    if (get_buf(ox, &b[0], 'd', 0, m * P, "x") || get_buf(oxl, &b[1], 'd', 1, P, "x_last") ||
-        get_buf(odl, &b[2], 'd', 1, P, "d_last") || get_buf(orv, &b[3], 'd', 1, P * cap, "rv") ||
-        get_buf(ori, &b[4], 'q', 1, P * cap, "ri") || get_buf(orl, &b[5], 'q', 1, P, "rlen") ||
-        get_buf(oc, &b[6], 'd', 1, ncap * 5, "cyc") || get_buf(oo, &b[7], 'q', 1, ncap, "own") ||
-        get_buf(oh, &b[8], 'd', 1, ncap, "head_v")) {
-        release(b, 9);
-        return NULL;
-    }
-    const double *x = b[0].view.buf;
-    double *x_last = b[1].view.buf, *d_last = b[2].view.buf;
-    double *rv_all = b[3].view.buf;
-    int64_t *ri_all = b[4].view.buf, *rlen = b[5].view.buf;
-    double *cyc = b[6].view.buf, *head_v = b[8].view.buf;
-    int64_t *own = b[7].view.buf;
+    double *x_last, *d_last, *rv_all;
+    int64_t *ri_all, *rlen;
+    Py_ssize_t cap;
+    double *cyc;
+    int64_t *own;
+    double *head_v;
+    Py_ssize_t ncap;
+    double *dd;
+    int overflow;
+} rf_job_t;
+
+static inline __attribute__((always_inline)) Py_ssize_t rainflow_rows(rf_job_t *J)
+{
+    const double *restrict x = J->x;
+    const Py_ssize_t m = J->m, P = J->P, cap = J->cap, ncap = J->ncap;
+    const long long k0 = J->k0;
+    double *restrict x_last = J->x_last, *restrict d_last = J->d_last;
+    double *restrict rv_all = J->rv_all, *restrict cyc = J->cyc, *restrict head_v = J->head_v;
+    int64_t *restrict ri_all = J->ri_all, *restrict rlen = J->rlen, *restrict own = J->own;
+    double *restrict dd = J->dd;
     Py_ssize_t nc = 0;
     int overflow = 0;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t p = 0; p < P && !overflow; p++) {
-        double xl = x_last[p], dl = d_last[p];
-        double *rv = rv_all + p * cap;
-        int64_t *ri = ri_all + p * cap;
-        Py_ssize_t n = (Py_ssize_t)rlen[p];
-        for (Py_ssize_t j = 0; j < m; j++) {
-            double v = x[j * P + p];
-            double d = v - xl;
-            if (d == 0.0)
-                continue;
-            if (dl * d < 0.0) {
-                /* xl is a reversal; its last sample is the one before v. */
+    /* Sample by sample, all signals at once: the slopes and the no-reversal update are
+     * vectorised loops over the signals; only a signal turning at this sample enters the
+     * (scalar) stack code. Each signal sees exactly its sequential algorithm, so its cycles
+     * come out in the reference's order (the signals interleave in the output). */
+    for (Py_ssize_t j = 0; j < m && !overflow; j++) {
+        const double *row = x + j * P;
+        int64_t any = 0;
+        for (Py_ssize_t p = 0; p < P; p++) {
+            double d = row[p] - x_last[p];
+            dd[p] = d;
+            any |= (int64_t)(d_last[p] * d < 0.0);
+        }
+        if (any) {
+            for (Py_ssize_t p = 0; p < P; p++) {
+                if (!(d_last[p] * dd[p] < 0.0))
+                    continue;
+                /* x_last[p] is a reversal; its last sample is the one before this one. */
+                double *rv = rv_all + p * cap;
+                int64_t *ri = ri_all + p * cap;
+                Py_ssize_t n = (Py_ssize_t)rlen[p];
+                double xl = x_last[p];
                 if (n >= cap) { overflow = 1; break; }
                 rv[n] = xl;
                 ri[n] = k0 + j - 1;
@@ -149,16 +158,87 @@ static PyObject *rainflow_block(PyObject *self, PyObject *args)
                     }
                     nc++;
                 }
+                rlen[p] = n;
                 if (overflow) break;
             }
-            dl = d;
-            xl = v;
         }
-        x_last[p] = xl;
-        d_last[p] = dl;
-        rlen[p] = n;
+        /* A plateau sample (zero slope) changes nothing: it is collapsed onto the last. */
+        for (Py_ssize_t p = 0; p < P; p++) {
+            int move = dd[p] != 0.0;
+            d_last[p] = move ? dd[p] : d_last[p];
+            x_last[p] = move ? row[p] : x_last[p];
+        }
     }
+    J->overflow = overflow;
+    return nc;
+}
+
+/* The loops above built for AVX2 (vectorised slopes and update) and for plain x86-64. */
+#if defined(__x86_64__)
+__attribute__((target("avx2")))
+static Py_ssize_t rainflow_rows_avx2(rf_job_t *J) { return rainflow_rows(J); }
+#endif
+static Py_ssize_t rainflow_rows_plain(rf_job_t *J) { return rainflow_rows(J); }
+
+static int have_avx2(void)
+{
+#if defined(__x86_64__)
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2");
+#else
+    return 0;
+#endif
+}
+
+/* rainflow_block(x, m, P, k0, x_last, d_last, rv, ri, rlen, cap, cyc, own, head_v, ncap)
+ *   x (m, P); x_last, d_last (P,); rv, ri (P, cap); rlen (P,); cyc (ncap, 5); own, head_v (ncap,)
+ * Returns the number of cycles written, or raises if ncap or cap would be exceeded. */
+static PyObject *rainflow_block(PyObject *self, PyObject *args)
+{
+    PyObject *ox, *oxl, *odl, *orv, *ori, *orl, *oc, *oo, *oh;
+    Py_ssize_t m, P, cap, ncap;
+    long long k0;
+    if (!PyArg_ParseTuple(args, "OnnLOOOOOnOnOO", &ox, &m, &P, &k0, &oxl, &odl, &orv, &ori,
+                          &orl, &cap, &oc, &ncap, &oo, &oh))
+        return NULL;
+    if (m < 0 || P < 1 || cap < 1 || ncap < 0) {
+        PyErr_SetString(PyExc_ValueError, "rainflow_block: negative size");
+        return NULL;
+    }
+    buf_t b[9];
+    memset(b, 0, sizeof b);
+    if (get_buf(ox, &b[0], 'd', 0, m * P, "x") || get_buf(oxl, &b[1], 'd', 1, P, "x_last") ||
+        get_buf(odl, &b[2], 'd', 1, P, "d_last") || get_buf(orv, &b[3], 'd', 1, P * cap, "rv") ||
+        get_buf(ori, &b[4], 'q', 1, P * cap, "ri") || get_buf(orl, &b[5], 'q', 1, P, "rlen") ||
+        get_buf(oc, &b[6], 'd', 1, ncap * 5, "cyc") || get_buf(oo, &b[7], 'q', 1, ncap, "own") ||
+        get_buf(oh, &b[8], 'd', 1, ncap, "head_v")) {
+        release(b, 9);
+        return NULL;
+    }
+    const double *x = b[0].view.buf;
+    double *x_last = b[1].view.buf, *d_last = b[2].view.buf;
+    double *rv_all = b[3].view.buf;
+    int64_t *ri_all = b[4].view.buf, *rlen = b[5].view.buf;
+    double *cyc = b[6].view.buf, *head_v = b[8].view.buf;
+    int64_t *own = b[7].view.buf;
+    Py_ssize_t nc = 0;
+    int overflow = 0;
+    double *dd = malloc(sizeof(double) * (size_t)P);
+    if (!dd) {
+        release(b, 9);
+        return PyErr_NoMemory();
+    }
+    rf_job_t rs = {x, m, P, k0, x_last, d_last, rv_all, ri_all, rlen, cap, cyc, own, head_v,
+                   ncap, dd, 0};
+    Py_BEGIN_ALLOW_THREADS
+#if defined(__x86_64__)
+    nc = have_avx2() ? rainflow_rows_avx2(&rs) : rainflow_rows_plain(&rs);
+#else
+    nc = rainflow_rows_plain(&rs);
+#endif
+    overflow = rs.overflow;
     Py_END_ALLOW_THREADS
+    free(dd);
     release(b, 9);
     if (overflow) {
         PyErr_SetString(PyExc_RuntimeError,
@@ -389,102 +469,128 @@ static PyObject *welch_accumulate(PyObject *self, PyObject *args)
 
 /* The fused stress kernel: per sample, the components c = f_i HC (F force channels, 3P
  * component-major columns [sxx(P) | syy(P) | sxy(P)]) accumulated in k order with fused
- * multiply-adds (fma(): the same bits on every CPU; vectorised where the CPU has FMA, see
- * target_clones), then the equivalent stress of each probe as in equivalent_stress. */
-#define STRESS_TILE 16
+ * multiply-adds (fma(): the same bits on every CPU; the AVX2+FMA build does the same fma
+ * chains four columns at a time, see stress_rows_fma), then the equivalent stress of each
+ * probe as in equivalent_stress. Every output element is the chain
+ * acc = fma(f[k], HC[k, j], acc), k = 0..F-1, from acc = 0: its bits do not depend on the
+ * tiling, the row grouping or the thread that computes it. */
 
-/* Components of rows i0 .. i0+R-1 (R = 1 or 2: two rows share the influence loads and give
- * the FMA units independent chains); c holds R x 3P values. Each element is the same fma()
- * chain in k order whatever R is, so a row's bits do not depend on its neighbours. */
+/* Equivalent stress of one row from its components c (3P values) into o (P values). */
 static inline __attribute__((always_inline)) void
-stress_components(const double *f, const double *HC, Py_ssize_t i0, int R, Py_ssize_t F,
-                  Py_ssize_t W, double *c)
+stress_row_equivalent(const double *c, Py_ssize_t P, int method, double *o)
 {
-    const double *f0 = f + i0 * F, *f1 = f0 + F;
-    Py_ssize_t jb = 0;
-    for (; jb + STRESS_TILE <= W; jb += STRESS_TILE) {
-        double a0[STRESS_TILE], a1[STRESS_TILE];
-        for (int jj = 0; jj < STRESS_TILE; jj++) { a0[jj] = 0.0; a1[jj] = 0.0; }
-        if (R == 2) {
-            for (Py_ssize_t k = 0; k < F; k++) {
-                const double x0 = f0[k], x1 = f1[k];
-                const double *h = HC + k * W + jb;
-                for (int jj = 0; jj < STRESS_TILE; jj++) {
-                    a0[jj] = fma(x0, h[jj], a0[jj]);
-                    a1[jj] = fma(x1, h[jj], a1[jj]);
-                }
-            }
-            for (int jj = 0; jj < STRESS_TILE; jj++) c[W + jb + jj] = a1[jj];
-        } else {
-            for (Py_ssize_t k = 0; k < F; k++) {
-                const double x0 = f0[k];
-                const double *h = HC + k * W + jb;
-                for (int jj = 0; jj < STRESS_TILE; jj++) a0[jj] = fma(x0, h[jj], a0[jj]);
-            }
+    const double *sx = c, *sy = c + P, *txy = c + 2 * P;
+    if (method == 0) {
+        for (Py_ssize_t j = 0; j < P; j++) {
+            double a = sx[j], bb = sy[j], t = txy[j];
+            double trace = (a + bb) + 0.0;
+            double vm = a * a;
+            vm -= a * bb;
+            vm += bb * bb;
+            vm += (3.0 * t) * t;
+            vm = vm < 0.0 ? 0.0 : vm;
+            o[j] = copysign(sqrt(vm), trace);
         }
-        for (int jj = 0; jj < STRESS_TILE; jj++) c[jb + jj] = a0[jj];
-    }
-    for (; jb < W; jb++) {
-        for (int r = 0; r < R; r++) {
-            const double *fr = f0 + r * F;
-            double a = 0.0;
-            for (Py_ssize_t k = 0; k < F; k++) a = fma(fr[k], HC[k * W + jb], a);
-            c[r * W + jb] = a;
+    } else {
+        for (Py_ssize_t j = 0; j < P; j++) {
+            double a = sx[j], bb = sy[j], t = txy[j];
+            double trace = (a + bb) + 0.0;
+            o[j] = copysign(hypot(0.5 * (a - bb), t), trace) + 0.5 * trace;
         }
     }
 }
 
+/* Components of one row by the scalar chains (any CPU; libm's fma is correctly rounded). */
 static inline __attribute__((always_inline)) void
-stress_rows_body(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F, Py_ssize_t P,
-                 int method, double *out, double *c)
+stress_row_components(const double *f, const double *HC, Py_ssize_t F, Py_ssize_t W,
+                      Py_ssize_t j0, double *c)
 {
-    const Py_ssize_t W = 3 * P;
-    for (Py_ssize_t i0 = 0; i0 < n; i0 += 2) {
-        int R = i0 + 1 < n ? 2 : 1;
-        stress_components(f, HC, i0, R, F, W, c);
-        for (int r = 0; r < R; r++) {
-            const double *sx = c + r * W, *sy = sx + P, *txy = sy + P;
-            double *o = out + (i0 + r) * P;
-            if (method == 0) {
-                for (Py_ssize_t j = 0; j < P; j++) {
-                    double a = sx[j], bb = sy[j], t = txy[j];
-                    double trace = (a + bb) + 0.0;
-                    double vm = a * a;
-                    vm -= a * bb;
-                    vm += bb * bb;
-                    vm += (3.0 * t) * t;
-                    vm = vm < 0.0 ? 0.0 : vm;
-                    o[j] = copysign(sqrt(vm), trace);
-                }
-            } else {
-                for (Py_ssize_t j = 0; j < P; j++) {
-                    double a = sx[j], bb = sy[j], t = txy[j];
-                    double trace = (a + bb) + 0.0;
-                    o[j] = copysign(hypot(0.5 * (a - bb), t), trace) + 0.5 * trace;
-                }
-            }
-        }
+    for (Py_ssize_t j = j0; j < W; j++) {
+        double a = 0.0;
+        for (Py_ssize_t k = 0; k < F; k++) a = fma(f[k], HC[k * W + j], a);
+        c[j] = a;
     }
 }
 
-/* The body compiled twice: for CPUs with AVX2 + FMA (fma() becomes vectorised vfmadd) and
- * plain x86-64 (fma() is libm's, correctly rounded too: the same bits, slower). */
+typedef struct {
+    const double *f;        /* row i starts at f + i * ld */
+    Py_ssize_t ld, F, P;
+    const double *HC;
+    int method;
+    double *out;            /* (n, P) */
+    Py_ssize_t i0, i1;      /* rows of this part */
+    int fail;
+} stress_job_t;
+
+static void stress_rows_plain(stress_job_t *j)
+{
+    const Py_ssize_t W = 3 * j->P;
+    double *c = malloc(sizeof(double) * W);
+    if (!c) { j->fail = 1; return; }
+    for (Py_ssize_t i = j->i0; i < j->i1; i++) {
+        stress_row_components(j->f + i * j->ld, j->HC, j->F, W, 0, c);
+        stress_row_equivalent(c, j->P, j->method, j->out + i * j->P);
+    }
+    free(c);
+}
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+/* Three rows at a time, 16 columns per tile: 12 accumulators, 4 influence loads and 3
+ * broadcasts per channel. _mm256_fmadd_pd is fma() lane by lane. */
 __attribute__((target("avx2,fma")))
-static void stress_rows_fma(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F,
-                            Py_ssize_t P, int method, double *out, double *c)
+static void stress_rows_fma(stress_job_t *j)
 {
-    stress_rows_body(f, HC, n, F, P, method, out, c);
+    const Py_ssize_t F = j->F, P = j->P, W = 3 * P, ld = j->ld;
+    const double *HC = j->HC;
+    const Py_ssize_t W16 = W - W % 16;
+    double *c = malloc(sizeof(double) * 3 * W);
+    if (!c) { j->fail = 1; return; }
+    Py_ssize_t i = j->i0;
+    for (; i + 3 <= j->i1; i += 3) {
+        const double *f0 = j->f + i * ld, *f1 = f0 + ld, *f2 = f1 + ld;
+        for (Py_ssize_t jb = 0; jb < W16; jb += 16) {
+            __m256d a00 = _mm256_setzero_pd(), a01 = a00, a02 = a00, a03 = a00;
+            __m256d a10 = a00, a11 = a00, a12 = a00, a13 = a00;
+            __m256d a20 = a00, a21 = a00, a22 = a00, a23 = a00;
+            const double *h = HC + jb;
+            for (Py_ssize_t k = 0; k < F; k++, h += W) {
+                __m256d h0 = _mm256_loadu_pd(h), h1 = _mm256_loadu_pd(h + 4);
+                __m256d h2 = _mm256_loadu_pd(h + 8), h3 = _mm256_loadu_pd(h + 12);
+                __m256d x = _mm256_broadcast_sd(f0 + k);
+                a00 = _mm256_fmadd_pd(x, h0, a00); a01 = _mm256_fmadd_pd(x, h1, a01);
+                a02 = _mm256_fmadd_pd(x, h2, a02); a03 = _mm256_fmadd_pd(x, h3, a03);
+                x = _mm256_broadcast_sd(f1 + k);
+                a10 = _mm256_fmadd_pd(x, h0, a10); a11 = _mm256_fmadd_pd(x, h1, a11);
+                a12 = _mm256_fmadd_pd(x, h2, a12); a13 = _mm256_fmadd_pd(x, h3, a13);
+                x = _mm256_broadcast_sd(f2 + k);
+                a20 = _mm256_fmadd_pd(x, h0, a20); a21 = _mm256_fmadd_pd(x, h1, a21);
+                a22 = _mm256_fmadd_pd(x, h2, a22); a23 = _mm256_fmadd_pd(x, h3, a23);
+            }
+            double *c0 = c + jb, *c1 = c0 + W, *c2 = c1 + W;
+            _mm256_storeu_pd(c0, a00); _mm256_storeu_pd(c0 + 4, a01);
+            _mm256_storeu_pd(c0 + 8, a02); _mm256_storeu_pd(c0 + 12, a03);
+            _mm256_storeu_pd(c1, a10); _mm256_storeu_pd(c1 + 4, a11);
+            _mm256_storeu_pd(c1 + 8, a12); _mm256_storeu_pd(c1 + 12, a13);
+            _mm256_storeu_pd(c2, a20); _mm256_storeu_pd(c2 + 4, a21);
+            _mm256_storeu_pd(c2 + 8, a22); _mm256_storeu_pd(c2 + 12, a23);
+        }
+        for (int r = 0; r < 3; r++) {
+            stress_row_components(j->f + (i + r) * ld, HC, F, W, W16, c + r * W);
+            stress_row_equivalent(c + r * W, P, j->method, j->out + (i + r) * P);
+        }
+    }
+    for (; i < j->i1; i++) {
+        stress_row_components(j->f + i * ld, HC, F, W, 0, c);
+        stress_row_equivalent(c, P, j->method, j->out + i * P);
+    }
+    free(c);
 }
-
-static void stress_rows_plain(const double *f, const double *HC, Py_ssize_t n, Py_ssize_t F,
-                              Py_ssize_t P, int method, double *out, double *c)
-{
-    stress_rows_body(f, HC, n, F, P, method, out, c);
-}
+#endif
 
 static int have_fma(void)
 {
-#if defined(__x86_64__) || defined(__i386__)
+#if defined(__x86_64__)
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 #else
@@ -492,47 +598,283 @@ static int have_fma(void)
 #endif
 }
 
-/* stress_equivalent(f, n, F, HC, P, method, out): forces f (n, F) [N], HC (F, 3P) [Pa/N],
- * method 0 signed von Mises, 1 absolute-maximum principal; out (n, P) [Pa]. */
+static void stress_run(stress_job_t *j)
+{
+#if defined(__x86_64__)
+    if (have_fma()) { stress_rows_fma(j); return; }
+#endif
+    stress_rows_plain(j);
+}
+
+static void *stress_thread(void *arg)
+{
+    stress_run((stress_job_t *)arg);
+    return NULL;
+}
+
+/* Rows below which one thread does all (starting a thread costs ~50 us here: a split pays
+ * off from a few thousand rows). */
+#define STRESS_SPLIT_ROWS 4096
+
+static int n_cpus(void)
+{
+    static int n = 0;
+    if (n == 0) {
+        long v = sysconf(_SC_NPROCESSORS_ONLN);
+        n = v > 0 ? (int)v : 1;
+    }
+    return n;
+}
+
+/* stress_equivalent(f, n, F, ld, HC, P, method, threads, out): forces row i at f[i ld ..
+ * i ld + F) [N] (ld >= F: e.g. the force columns of a block with a time column, f passed from
+ * its first force column), HC (F, 3P) [Pa/N], method 0 signed von Mises, 1 absolute-maximum
+ * principal; out (n, P) [Pa]. threads 2: the rows are split between the caller and one more
+ * thread when the block is long and the machine has 2+ CPUs (the same bits either way). */
 static PyObject *stress_equivalent(PyObject *self, PyObject *args)
 {
     PyObject *of, *oh, *oout;
-    Py_ssize_t n, F, P;
-    int method;
-    if (!PyArg_ParseTuple(args, "OnnOniO", &of, &n, &F, &oh, &P, &method, &oout))
+    Py_ssize_t n, F, ld, P;
+    int method, threads;
+    if (!PyArg_ParseTuple(args, "OnnnOniiO", &of, &n, &F, &ld, &oh, &P, &method, &threads,
+                          &oout))
         return NULL;
-    if (n < 0 || F < 1 || P < 1 || method < 0 || method > 1) {
-        PyErr_SetString(PyExc_ValueError, "stress_equivalent: bad size or method");
+    if (n < 0 || F < 1 || ld < F || P < 1 || method < 0 || method > 1) {
+        PyErr_SetString(PyExc_ValueError, "stress_equivalent: bad size, stride or method");
         return NULL;
     }
     buf_t b[3];
     memset(b, 0, sizeof b);
-    if (get_buf(of, &b[0], 'd', 0, n * F, "forces") ||
+    if (get_buf(of, &b[0], 'd', 0, n ? (n - 1) * ld + F : 0, "forces") ||
         get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
         get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
         release(b, 3);
         return NULL;
     }
-    double *c = NULL;
+    stress_job_t job[2];
+    job[0] = (stress_job_t){b[0].view.buf, ld, F, P, b[1].view.buf, method, b[2].view.buf,
+                            0, n, 0};
+    int fail;
     Py_BEGIN_ALLOW_THREADS
-    c = malloc(sizeof(double) * 6 * P);
-    if (c) {
-        if (have_fma())
-            stress_rows_fma(b[0].view.buf, b[1].view.buf, n, F, P, method, b[2].view.buf, c);
-        else
-            stress_rows_plain(b[0].view.buf, b[1].view.buf, n, F, P, method, b[2].view.buf, c);
-        free(c);
+    pthread_t th;
+    int split = threads > 1 && n >= STRESS_SPLIT_ROWS && n_cpus() > 1;
+    if (split) {
+        job[1] = job[0];
+        job[0].i1 = job[1].i0 = n / 2;
+        if (pthread_create(&th, NULL, stress_thread, &job[1]) != 0) {
+            split = 0;
+            job[0].i1 = n;          /* no thread: do it all here */
+        }
     }
+    stress_run(&job[0]);
+    if (split) pthread_join(th, NULL);
+    fail = job[0].fail || (split && job[1].fail);
     Py_END_ALLOW_THREADS
     release(b, 3);
-    if (!c) return PyErr_NoMemory();
+    if (fail) return PyErr_NoMemory();
     Py_RETURN_NONE;
+}
+
+/* Miner damage of rainflow cycles: fatigue_node/sn.py SNCurve.cycle_damage, operation for
+ * operation (equivalent_amplitude then inverse_life, then times the count), so the same bits
+ * as its numpy code. Codes: method 0 goodman, 1 gerber, 2 morrow, 3 swt, 4 none; extension 0
+ * none, 1 endurance limit, 2 Haibach. pow() is the C library's, as numpy's power loop. */
+typedef struct {
+    int method, cmb, ext;
+    double Su, sf, k, se, kh, Ne;
+} sn_t;
+
+static inline double sn_cycle_damage(const sn_t *c, double range, double mean, double count)
+{
+    double Sa = 0.5 * range, Sm = mean, s;
+    if (c->method == 4) {
+        s = Sa;
+    } else {
+        if (!c->cmb || c->method == 1)
+            Sm = (Sm >= 0.0) ? Sm : 0.0;        /* np.maximum(Sm, 0.0) for finite Sm */
+        if (c->method == 3) {
+            double smax = Sm + Sa;
+            double m = (smax >= 0.0) ? smax : 0.0;
+            s = smax > 0.0 ? sqrt(m * Sa) : 0.0;
+        } else {
+            double denom, lim;
+            if (c->method == 0) { double q = Sm / c->Su; denom = 1.0 - q; lim = c->Su; }
+            else if (c->method == 1) { double q = Sm / c->Su; denom = 1.0 - q * q; lim = c->Su; }
+            else { double q = Sm / c->sf; denom = 1.0 - q; lim = c->sf; }
+            s = (Sm >= lim) ? INFINITY : Sa / denom;
+        }
+    }
+    double d = 2.0 * pow(s / c->sf, c->k);
+    if (c->ext != 0 && s < c->se)
+        d = (c->ext == 1) ? 0.0 : pow(s / c->se, c->kh) / c->Ne;
+    return count * d;
+}
+
+/* cycle_damage(cycles, nc, ncol, method, cmb, ext, Su, sf, k, se, kh, Ne, out):
+ *   cycles (nc, ncol >= 3) range [Pa], mean [Pa], count; out (nc,) damage [-]. */
+static PyObject *cycle_damage(PyObject *self, PyObject *args)
+{
+    PyObject *oc, *oout;
+    Py_ssize_t nc, ncol;
+    sn_t c;
+    if (!PyArg_ParseTuple(args, "OnniiiddddddO", &oc, &nc, &ncol, &c.method, &c.cmb, &c.ext,
+                          &c.Su, &c.sf, &c.k, &c.se, &c.kh, &c.Ne, &oout))
+        return NULL;
+    if (nc < 0 || ncol < 3 || c.method < 0 || c.method > 4 || c.ext < 0 || c.ext > 2) {
+        PyErr_SetString(PyExc_ValueError, "cycle_damage: bad size, method or extension");
+        return NULL;
+    }
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    if (get_buf(oc, &b[0], 'd', 0, nc * ncol, "cycles") ||
+        get_buf(oout, &b[1], 'd', 1, nc, "out")) {
+        release(b, 2);
+        return NULL;
+    }
+    const double *cy = b[0].view.buf;
+    double *out = b[1].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < nc; i++) {
+        const double *r = cy + i * ncol;
+        out[i] = sn_cycle_damage(&c, r[0], r[1], r[2]);
+    }
+    Py_END_ALLOW_THREADS
+    release(b, 2);
+    Py_RETURN_NONE;
+}
+
+/* miner_accumulate(cyc, nc, ncol, own, res, nr, res_own, P, <sn args>, cf, ch, fc, hc, prov):
+ * the accounting of fatigue_node/miner.py MinerDamage._process_checked_provisional for one
+ * block, in its operation order: the closed cycles cyc (nc, ncol >= 3; range, mean, count) of
+ * probes own (nc,) add their damage to cf (full cycles) or ch (half cycles) and 1 to fc or hc
+ * (P,) -- per probe and kind the damages summed in cycle order from 0, then added, as
+ * bincount does; prov (P,) = (cf + ch) + the damage of the residue cycles res (nr, 3) of
+ * probes res_own, summed the same way. */
+static PyObject *miner_accumulate(PyObject *self, PyObject *args)
+{
+    PyObject *oc, *oo, *orr, *oro, *ocf, *och, *ofc, *ohc, *opr;
+    Py_ssize_t nc, ncol, nr, P;
+    sn_t c;
+    if (!PyArg_ParseTuple(args, "OnnOOnOniiiddddddOOOOO", &oc, &nc, &ncol, &oo, &orr, &nr,
+                          &oro, &P, &c.method, &c.cmb, &c.ext, &c.Su, &c.sf, &c.k, &c.se,
+                          &c.kh, &c.Ne, &ocf, &och, &ofc, &ohc, &opr))
+        return NULL;
+    if (nc < 0 || nr < 0 || ncol < 3 || P < 1 || c.method < 0 || c.method > 4 || c.ext < 0
+            || c.ext > 2) {
+        PyErr_SetString(PyExc_ValueError, "miner_accumulate: bad size, method or extension");
+        return NULL;
+    }
+    buf_t b[9];
+    memset(b, 0, sizeof b);
+    if (get_buf(oc, &b[0], 'd', 0, nc * ncol, "cycles") ||
+        get_buf(oo, &b[1], 'q', 0, nc, "owner") ||
+        get_buf(orr, &b[2], 'd', 0, nr * 3, "residue") ||
+        get_buf(oro, &b[3], 'q', 0, nr, "residue_owner") ||
+        get_buf(ocf, &b[4], 'd', 1, P, "closed_full") ||
+        get_buf(och, &b[5], 'd', 1, P, "closed_half") ||
+        get_buf(ofc, &b[6], 'd', 1, P, "full_cycles") ||
+        get_buf(ohc, &b[7], 'd', 1, P, "half_cycles") ||
+        get_buf(opr, &b[8], 'd', 1, P, "provisional")) {
+        release(b, 9);
+        return NULL;
+    }
+    const double *cy = b[0].view.buf, *rs = b[2].view.buf;
+    const int64_t *own = b[1].view.buf, *rown = b[3].view.buf;
+    double *cf = b[4].view.buf, *ch = b[5].view.buf, *fc = b[6].view.buf;
+    double *hc = b[7].view.buf, *prov = b[8].view.buf;
+    double *acc = calloc((size_t)(5 * P), sizeof(double));
+    int bad = 0;
+    if (acc) {
+        double *dsum = acc, *cnt = acc + 2 * P, *rsum = acc + 4 * P;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < nc && !bad; i++) {
+            const double *r = cy + i * ncol;
+            int64_t p = own[i];
+            if (p < 0 || p >= P) { bad = 1; break; }
+            Py_ssize_t key = 2 * p + (r[2] != 1.0);
+            dsum[key] += sn_cycle_damage(&c, r[0], r[1], r[2]);
+            cnt[key] += 1.0;
+        }
+        for (Py_ssize_t i = 0; i < nr && !bad; i++) {
+            const double *r = rs + 3 * i;
+            int64_t p = rown[i];
+            if (p < 0 || p >= P) { bad = 1; break; }
+            rsum[p] += sn_cycle_damage(&c, r[0], r[1], r[2]);
+        }
+        if (!bad) {
+            for (Py_ssize_t p = 0; p < P; p++) {
+                cf[p] += dsum[2 * p];
+                ch[p] += dsum[2 * p + 1];
+                fc[p] += cnt[2 * p];
+                hc[p] += cnt[2 * p + 1];
+                prov[p] = (cf[p] + ch[p]) + rsum[p];
+            }
+        }
+        Py_END_ALLOW_THREADS
+        free(acc);
+    }
+    release(b, 9);
+    if (!acc) return PyErr_NoMemory();
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "miner_accumulate: owner index out of range");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+/* block_check(samples, n, ncol, dt, tol) -> 0 when every value of the (n, ncol) block is
+ * finite and (dt > 0) every step of its column 0 (time) is within tol of dt, i.e.
+ * |(t[i+1] - t[i]) - dt| <= tol (as msg_tools.blocks checks it); 1 for a non-finite value,
+ * 2 for a bad step (the caller then finds and names the culprit). dt <= 0: values only. */
+static PyObject *block_check(PyObject *self, PyObject *args)
+{
+    PyObject *os;
+    Py_ssize_t n, ncol;
+    double dt, tol;
+    if (!PyArg_ParseTuple(args, "Onndd", &os, &n, &ncol, &dt, &tol))
+        return NULL;
+    if (n < 0 || ncol < 1) {
+        PyErr_SetString(PyExc_ValueError, "block_check: bad size");
+        return NULL;
+    }
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    if (get_buf(os, &b[0], 'd', 0, n * ncol, "samples")) {
+        release(b, 1);
+        return NULL;
+    }
+    const double *v = b[0].view.buf;
+    int code = 0;
+    Py_BEGIN_ALLOW_THREADS
+    /* x - x is 0 for a finite x and NaN for inf or NaN: four independent sums of those. */
+    double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0;
+    const Py_ssize_t N = n * ncol;
+    Py_ssize_t i = 0;
+    for (; i + 4 <= N; i += 4) {
+        a0 += v[i] - v[i];
+        a1 += v[i + 1] - v[i + 1];
+        a2 += v[i + 2] - v[i + 2];
+        a3 += v[i + 3] - v[i + 3];
+    }
+    for (; i < N; i++)
+        a0 += v[i] - v[i];
+    if ((a0 + a1) + (a2 + a3) != 0.0)
+        code = 1;
+    else if (dt > 0.0)
+        for (Py_ssize_t i = 0; i + 1 < n; i++)
+            if (!(fabs((v[(i + 1) * ncol] - v[i * ncol]) - dt) <= tol)) { code = 2; break; }
+    Py_END_ALLOW_THREADS
+    release(b, 1);
+    return PyLong_FromLong(code);
 }
 
 static PyMethodDef methods[] = {
     {"rainflow_block", rainflow_block, METH_VARARGS, "Rainflow of P signals, one block."},
     {"provisional_half", provisional_half, METH_VARARGS, "Residue half cycles if ended now."},
     {"stress_equivalent", stress_equivalent, METH_VARARGS, "Fused stress product + equivalent."},
+    {"block_check", block_check, METH_VARARGS, "Finite values and time steps of a block."},
+    {"cycle_damage", cycle_damage, METH_VARARGS, "Miner damage of rainflow cycles (S-N)."},
+    {"miner_accumulate", miner_accumulate, METH_VARARGS, "Miner accounting of one block."},
     {"welch_segments", welch_segments, METH_VARARGS, "Detrended, windowed Welch segments."},
     {"welch_accumulate", welch_accumulate, METH_VARARGS, "Sum of periodograms per group."},
     {NULL, NULL, 0, NULL}

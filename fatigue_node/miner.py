@@ -29,6 +29,7 @@ import numpy as np
 
 from msg_tools.errors import BlockError, ParameterError, StateError
 
+from . import compiled
 from .rainflow import RESIDUE_RULES, empty_cycles
 from .rainflow_bank import RainflowBank
 from .sn import SNCurve
@@ -65,20 +66,41 @@ def life_from_damage(damage: float, duration_s: float, speed_kmh: float = 0.0) -
 
 def _bin_cycles(cycles: np.ndarray, range_bin_width, mean_bin_width, key=None):
     """Bin indices ``floor(range / w_r)``, ``floor(mean / w_m)`` (with an optional leading
-    integer key, e.g. the matrix) and the summed counts of each distinct bin."""
+    integer key, e.g. the matrix) and the summed counts of each distinct bin.
+
+    Returns
+    -------
+    keys : ndarray of int64, shape (u, 2) or (u, 3)
+        The distinct bins, sorted (lexicographically, key first).
+    sums : ndarray, shape (u,)
+        Their summed counts (each bin's cycles summed in order).
+    """
     i = np.floor(cycles[:, 0] / range_bin_width).astype(np.int64)
     j = np.floor(cycles[:, 1] / mean_bin_width).astype(np.int64)
     cols = [i, j] if key is None else [np.asarray(key, dtype=np.int64), i, j]
     if i.size == 0:
-        return [], []
+        return np.zeros((0, len(cols)), dtype=np.int64), np.zeros(0)
     # One mixed-radix int64 code per cycle (same lexicographic order as the rows): a 1-D
     # unique is an order of magnitude faster than np.unique(axis=0) on rows.
     lo = [int(c.min()) for c in cols]
     span = [int(c.max()) - a + 1 for c, a in zip(cols, lo)]
-    if math.prod(span) < 2 ** 62:
+    size = math.prod(span)
+    if size < 2 ** 62:
         code = cols[0] - lo[0]
         for c, a, s in zip(cols[1:], lo[1:], span[1:]):
             code = code * s + (c - a)
+        if size <= max(4 * code.size, 1 << 16):
+            # Few distinct codes possible: count them densely (O(c), no sort). The counts are
+            # positive, so the non-empty bins are the nonzero sums; each bin sums its cycles
+            # in order, as bincount over the unique inverse does.
+            dense = np.bincount(code, weights=cycles[:, 2], minlength=size)
+            ucode = np.flatnonzero(dense)
+            sums = dense[ucode]
+            keys = np.empty((ucode.size, len(cols)), dtype=np.int64)
+            for m in range(len(cols) - 1, -1, -1):
+                ucode, keys[:, m] = np.divmod(ucode, span[m])
+                keys[:, m] += lo[m]
+            return keys, sums
         ucode, inv = np.unique(code, return_inverse=True)
         keys = np.empty((ucode.size, len(cols)), dtype=np.int64)
         for m in range(len(cols) - 1, -1, -1):
@@ -87,12 +109,17 @@ def _bin_cycles(cycles: np.ndarray, range_bin_width, mean_bin_width, key=None):
     else:
         keys, inv = np.unique(np.column_stack(cols), axis=0, return_inverse=True)
     sums = np.bincount(inv.reshape(-1), weights=cycles[:, 2], minlength=len(keys))
-    return keys.tolist(), sums.tolist()
+    return keys, sums
 
 
 def _add_binned(counts: dict, keys, sums) -> None:
-    for (a, b), s in zip(keys, sums):
-        counts[(a, b)] = counts.get((a, b), 0.0) + s
+    """Add binned counts (``keys`` (u, 2) bins, ``sums`` (u,)) into a ``{(i, j): count}``."""
+    cells = zip(keys[:, 0].tolist(), keys[:, 1].tolist())
+    if not counts:                      # the usual case: built in one go
+        counts.update(zip(cells, sums.tolist()))
+        return
+    for cell, s in zip(cells, sums.tolist()):
+        counts[cell] = counts.get(cell, 0.0) + s
 
 
 class RainflowMatrix:
@@ -205,8 +232,8 @@ class MinerDamage:
                                for _ in range(P)]
         self._matrices_half = [RainflowMatrix(matrix_bin_width, matrix_bin_width)
                                for _ in range(P)]
-        # Closed cycles not binned into the matrices yet: (key = 2 p + is_half, (c, 3) range,
-        # mean, count) per block; binned all probes at once when a matrix is read.
+        # Closed cycles not binned into the matrices yet: (probe (c,), (c, 3) range, mean,
+        # count) per block; binned all probes at once when a matrix is read.
         self._pending: list = []
         self._pending_rows = 0
         self.final: Optional[np.ndarray] = None     # damage after finish()
@@ -241,17 +268,20 @@ class MinerDamage:
         """Bin the pending closed cycles of every probe in one pass."""
         if not self._pending:
             return
-        keys = np.concatenate([k for k, _ in self._pending])
+        owner = np.concatenate([o for o, _ in self._pending])
         cycles = np.vstack([c for _, c in self._pending])
+        keys = 2 * owner + (cycles[:, 2] != 1.0)
         self._pending = []
         self._pending_rows = 0
         mats = [m for pair in zip(self._matrices_full, self._matrices_half) for m in pair]
         wr = np.array([m.range_bin_width for m in mats])
         wm = np.array([m.mean_bin_width for m in mats])
         cells, sums = _bin_cycles(cycles, wr[keys], wm[keys], keys)
-        for (k, a, b), s in zip(cells, sums):
-            counts = mats[k]._counts
-            counts[(a, b)] = counts.get((a, b), 0.0) + s
+        # sorted by matrix first: one slice per matrix
+        bounds = np.searchsorted(cells[:, 0], np.arange(len(mats) + 1))
+        for k, (a, b) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist())):
+            if b > a:
+                _add_binned(mats[k]._counts, cells[a:b, 1:], sums[a:b])
 
     def _account_many(self, cycles: np.ndarray, owner: np.ndarray,
                       d: Optional[np.ndarray] = None) -> None:
@@ -269,7 +299,12 @@ class MinerDamage:
         self.closed_half += dsum[1::2]
         self.full_cycles += n[0::2]
         self.half_cycles += n[1::2]
-        self._pending.append((key, np.array(cycles[:, :3], dtype=float)))
+        self._pend(cycles, owner)
+
+    def _pend(self, cycles: np.ndarray, owner: np.ndarray) -> None:
+        """Keep closed cycles (and their probes) for the rainflow matrices."""
+        self._pending.append((np.asarray(owner, dtype=np.int64),
+                              np.array(cycles[:, :3], dtype=float)))
         self._pending_rows += cycles.shape[0]
         if self._pending_rows > _MAX_PENDING_CYCLES:
             self._flush_matrices()
@@ -320,6 +355,17 @@ class MinerDamage:
         else:
             cycles, owner = empty_cycles(), np.zeros(0, dtype=np.int64)
         res, res_owner = self.rainflow.provisional_half()
+        kern = compiled.kernels() if self.sn._kernel_args is not None else None
+        if kern is not None:
+            # One C call: the same damages and sums, in the same order, as below.
+            prov = np.empty(self.n_probes)
+            kern.miner_accumulate(cycles, cycles.shape[0], cycles.shape[1], owner, res,
+                                  res.shape[0], res_owner, self.n_probes, *self.sn._kernel_args,
+                                  self.closed_full, self.closed_half, self.full_cycles,
+                                  self.half_cycles, prov)
+            if cycles.shape[0]:
+                self._pend(cycles, owner)
+            return self.closed, prov
         nc = cycles.shape[0]
         both = np.empty((nc + res.shape[0], 3))
         both[:nc] = cycles[:, :3]
@@ -367,8 +413,8 @@ class MinerDamage:
             raise ParameterError('residue', 'one of ' + ', '.join(RESIDUE_RULES), residue)
         if self.final is not None:
             raise StateError('MinerDamage.finish: already finished')
-        for p, cycles in enumerate(self.rainflow.finish(residue)):
-            self._account(p, cycles)
+        # All probes' end-of-stream cycles in one accounting (each probe's in its order).
+        self._account_many(*self.rainflow.finish_many(residue))
         if residue == 'repeat':
             self.half_cycles[:] = 0.0       # superseded by the closed loop's full cycles
             final = self.closed_full.copy()

@@ -17,6 +17,7 @@ from msg_tools.blocks import DT_RELATIVE_TOLERANCE, Block, StreamContinuity, _sc
 from msg_tools.errors import BlockError, ParameterError, StateError
 from msg_tools.params import Param, ParamSchema
 
+from . import compiled
 from .materials import load_material
 from .miner import MinerDamage, life_from_damage
 from .rainflow import RESIDUE_RULES
@@ -169,6 +170,34 @@ class FatigueStage:
         if block.n == 0:
             raise BlockError('samples', 'at least one sample', '0')
         s = block.samples
+        t = block.t
+        tol = DT_RELATIVE_TOLERANCE * self.dt
+        kern = compiled.kernels()
+        # The C check (one pass) for the common case; numpy finds and names what is wrong.
+        if kern is None or not s.flags.c_contiguous or s.dtype != np.float64 or \
+                kern.block_check(s, s.shape[0], s.shape[1], self.dt, tol):
+            self._check_values_and_steps(block)
+        nxt = self.continuity.next_index
+        k0 = _scalar_index(t[0], self.dt)
+        if nxt is not None and k0 < nxt:
+            raise BlockError('data[t]', f'samples after t={(nxt - 1) * self.dt:.9g} s '
+                                        '(already processed)',
+                             f'a block starting at t={t[0]:.9g} s (overlap)')
+        method, component = self.params['equivalent_stress'], self.params['stress_component']
+        if isinstance(self.stress_model, StressModel):
+            # The forces were checked just above (finite, F channels): skip the re-check.
+            stress = self.stress_model._equivalent(block.values, method, component)
+        else:
+            stress = self.stress_model.equivalent(block.values, method, component)
+        if (kern.block_check(stress, stress.shape[0], stress.shape[1], 0.0, 0.0)
+                if kern is not None and stress.flags.c_contiguous and stress.dtype == np.float64
+                else not np.isfinite(stress).all()):
+            raise BlockError('stress', 'finite equivalent stress', 'NaN or inf')
+        return stress
+
+    def _check_values_and_steps(self, block: Block) -> None:
+        """Finite values and the stream's time step, naming the first culprit (BlockError)."""
+        s = block.samples
         if not np.isfinite(s).all():
             row, col = np.argwhere(~np.isfinite(s))[0]
             raise BlockError('data', 'finite values',
@@ -182,21 +211,6 @@ class FatigueStage:
                 k = int(np.argmax(bad))
                 raise BlockError('data[t]', f"the stream's time step {self.dt!r} s",
                                  f'step {d[k]!r} s between samples {k} and {k + 1}')
-        nxt = self.continuity.next_index
-        k0 = _scalar_index(t[0], self.dt)
-        if nxt is not None and k0 < nxt:
-            raise BlockError('data[t]', f'samples after t={(nxt - 1) * self.dt:.9g} s '
-                                        '(already processed)',
-                             f'a block starting at t={t[0]:.9g} s (overlap)')
-        method, component = self.params['equivalent_stress'], self.params['stress_component']
-        if isinstance(self.stress_model, StressModel):
-            # The forces were checked just above (finite, F channels): skip the re-check.
-            stress = self.stress_model._equivalent(block.values, method, component)
-        else:
-            stress = self.stress_model.equivalent(block.values, method, component)
-        if not np.isfinite(stress).all():
-            raise BlockError('stress', 'finite equivalent stress', 'NaN or inf')
-        return stress
 
     def process(self, forces_block: Block) -> Block:
         """Process one ``mounts/forces`` block; return one ``fatigue/damage`` row.

@@ -78,6 +78,7 @@ class RainflowBank:
         self._ri = np.zeros((self.P, cap), dtype=np.int64)
         self._rlen = np.zeros(self.P, dtype=np.int64)
         self._head: List[list] = [[] for _ in range(self.P)]
+        self._out: Optional[tuple] = None
 
     def _reserve(self, extra: int) -> None:
         need = int(self._rlen.max()) + extra + 1
@@ -129,23 +130,32 @@ class RainflowBank:
         self.n += m
         if start >= m:
             return empty_cycles(), np.zeros(0, dtype=np.int64)
-        xs = np.ascontiguousarray(x[start:], dtype=float)
+        xs = x[start:] if start else x
+        if not xs.flags.c_contiguous or xs.dtype != np.float64:
+            xs = np.ascontiguousarray(xs, dtype=float)
         ms = xs.shape[0]
         self._reserve(ms)
         # Each reversal closes at most as many cycles as points it removes: every point
         # pushed (<= ms) or already in a residue closes at most one cycle.
         ncap = self.P * ms + int(self._rlen.sum()) + 1
-        cyc = np.empty((ncap, 5))
-        own = np.empty(ncap, dtype=np.int64)
-        head_v = np.empty(ncap)
+        cyc, own, head_v = self._outputs(ncap)
         nc = self._k.rainflow_block(xs, ms, self.P, k0, self._x, self._d, self._rv, self._ri,
                                     self._rlen, self._rv.shape[1], cyc, ncap, own, head_v)
-        cyc = cyc[:nc]
-        own = own[:nc]
+        cyc = cyc[:nc].copy()
+        own = own[:nc].copy()
         half = np.flatnonzero(cyc[:, 2] == 0.5)
         for j in half.tolist():
             self._head[int(own[j])].append((int(cyc[j, 3]), float(head_v[j])))
         return cyc, own
+
+    def _outputs(self, ncap: int):
+        """The kernel's output buffers for up to ``ncap`` cycles, reused from block to block
+        (fresh megabyte arrays cost page faults every block); callers get copies."""
+        out = self._out
+        if out is None or out[0].shape[0] < ncap:
+            out = self._out = (np.empty((ncap, 5)), np.empty(ncap, dtype=np.int64),
+                               np.empty(ncap))
+        return out
 
     def provisional_half(self):
         """Cycles that ending every stream now would add, residue as ASTM half cycles.
@@ -220,3 +230,20 @@ class RainflowBank:
     def finish(self, residue: str) -> List[np.ndarray]:
         """End every stream; the cycles each one's end-of-stream step and residue rule add."""
         return [self.counter(p).finish(residue) for p in range(self.P)]
+
+    def finish_many(self, residue: str):
+        """:meth:`finish` as one cycle array of all signals (columns range, mean, count).
+
+        Returns
+        -------
+        cycles : ndarray, shape (c, >=3)
+        owner : ndarray of int, shape (c,)
+
+        With ``'half'`` and the compiled back end these are :meth:`provisional_half`'s cycles
+        (the same cycles in the same order per signal as :meth:`finish`, in one call).
+        """
+        if residue == 'half' and self.backend == 'compiled':
+            return self.provisional_half()
+        parts = self.finish(residue)
+        owner = np.repeat(np.arange(self.P, dtype=np.int64), [c.shape[0] for c in parts])
+        return (np.vstack([c[:, :3] for c in parts]) if parts else empty_cycles()), owner

@@ -116,6 +116,9 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
 
 #: Method codes of the C kernel ``fatigue_node._kernels.stress_equivalent``.
 _METHOD_CODE = {'signed_von_mises': 0, 'max_abs_principal': 1}
+#: Threads the C kernel may use for a long block (2: the caller and one more when the machine
+#: has two CPUs or more; every sample is computed the same way whichever thread does it).
+STRESS_THREADS = 2
 
 
 def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
@@ -299,11 +302,23 @@ class StressModel:
         kernels = compiled.kernels()
         if kernels is not None:
             # The C kernel: product and equivalent stress fused per sample (fma() in channel
-            # order: the same bits on every CPU, within ~1e-16 of the BLAS product).
-            f = np.ascontiguousarray(f, dtype=float)
+            # order: the same bits on every CPU, within ~1e-16 of the BLAS product). Rows are
+            # read in place when only the row stride differs (the force columns of a block).
+            F = f.shape[1]
+            if not (f.dtype == np.float64 and f.strides[1] == 8 and f.strides[0] % 8 == 0
+                    and f.strides[0] >= 8 * F and f.base is not None
+                    and f.base.flags.c_contiguous and f.base.dtype == np.float64
+                    and f.base.ndim == 2 and f.base.strides[0] == f.strides[0]):
+                f = np.ascontiguousarray(f, dtype=float)
+                base, offset, ld = f, 0, F
+            else:
+                base, ld = f.base, f.strides[0] // 8
+                offset = (f.__array_interface__['data'][0]
+                          - base.__array_interface__['data'][0]) // 8
             out = np.empty((f.shape[0], P))
-            kernels.stress_equivalent(f, f.shape[0], f.shape[1], self._HC, P,
-                                      _METHOD_CODE[method], out)
+            src = base.reshape(-1)[offset:] if offset else base
+            kernels.stress_equivalent(src, f.shape[0], F, ld, self._HC, P,
+                                      _METHOD_CODE[method], STRESS_THREADS, out)
             return out
         c = _product(f, self._HC)
         # One copy into component-major contiguous blocks: the kernel's element-wise passes

@@ -191,3 +191,24 @@ def test_quasi_static_check_compares_first_mode_with_the_stress_band():
         check = stage.finish()['quasi_static_check']
         assert 9.0 < check['stress_band_upper_hz'] < 11.5
         assert (check['warning'] is not None) is flagged
+
+
+def test_compiled_block_check_codes():
+    """One-pass check of a block: 0 fine, 1 a non-finite value anywhere, 2 a time step off by
+    more than the tolerance (the stage then names the culprit with numpy)."""
+    from fatigue_node import compiled
+    k = compiled.kernels()
+    if k is None:
+        pytest.skip('C kernels not built')
+    s = np.random.default_rng(2).standard_normal((500, 7))
+    s[:, 0] = 3.0 + 0.001 * np.arange(500)
+    tol = 1e-6 * 0.001
+    assert k.block_check(s, 500, 7, 0.001, tol) == 0
+    for row, col, value, code in ((10, 3, np.inf, 1), (499, 6, np.nan, 1), (0, 0, -np.inf, 1),
+                                  (250, 0, 3.0 + 0.001 * 250 + 2e-9, 2)):
+        bad = s.copy()
+        bad[row, col] = value
+        assert k.block_check(bad, 500, 7, 0.001, tol) == code
+    assert k.block_check(s[:, 1:].copy(), 500, 6, 0.0, 0.0) == 0     # values only
+    with pytest.raises(ValueError, match='samples: expected at least'):
+        k.block_check(s, 501, 7, 0.001, tol)

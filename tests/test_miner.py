@@ -107,3 +107,29 @@ def test_bad_stress():
     with pytest.raises(BlockError, match='one column per probe'):
         m.process(np.zeros((3, 3)))
     assert m.samples == 0
+
+
+@pytest.mark.parametrize('method', ['goodman', 'swt'])
+@pytest.mark.parametrize('extension', ['none', 'haibach'])
+def test_compiled_accounting_equals_numpy_accounting(method, extension, monkeypatch):
+    """The one-call C accounting of a block (damage per cycle, per-probe sums in cycle order,
+    provisional damage) gives the numpy path's closed and provisional damages, cycle counts and
+    matrices bit for bit, block after block."""
+    from fatigue_node import compiled
+    if compiled.kernels() is None:
+        pytest.skip('C kernels not built')
+    x = np.hstack([stress(6000, 3, 21), stress(6000, 1, 22)])
+    sn = SNCurve(load_material(), method, extension, 1e6)
+    results = []
+    for use_c in (True, False):
+        m = MinerDamage(['a', 'b', 'c', 'd'], sn)     # the compiled rainflow both times
+        if not use_c:
+            monkeypatch.setattr(compiled, 'kernels', lambda: None)
+        rows = [m._process_checked_provisional(part) for part in np.array_split(x, 13)]
+        m.finish('half')
+        results.append((np.array(rows), m.final, m.full_cycles, m.half_cycles,
+                        [m.matrix(p).cells() for p in range(4)]))
+    a, b = results
+    for u, v in zip(a[:4], b[:4]):
+        np.testing.assert_array_equal(u, v)
+    assert a[4] == b[4]

@@ -191,3 +191,20 @@ def test_compiled_fused_stress_matches_numpy_and_is_row_independent(method, monk
     # and against the textbook formula on the tensor
     t = m.tensor(f)
     np.testing.assert_allclose(got, equivalent_stress(t, method), rtol=1e-12, atol=1e-13 * scale)
+
+
+def test_compiled_stress_reads_strided_rows_and_splits_long_blocks():
+    """The force columns of a block (a strided view beside the time column) are read in place,
+    and a long block (split between two threads) gives each row the bits it gets alone."""
+    from fatigue_node import compiled
+    if compiled.kernels() is None:
+        pytest.skip('C kernels not built')
+    m = stress_model_from_params({}, {})
+    F = len(m.force_channels)
+    samples = np.random.default_rng(8).standard_normal((9000, 1 + F)) * 250.0
+    view = samples[:, 1:]
+    assert not view.flags.c_contiguous
+    got = m.equivalent(view)
+    np.testing.assert_array_equal(got, m.equivalent(np.ascontiguousarray(view)))
+    parts = np.vstack([m.equivalent(view[a:a + 700]) for a in range(0, 9000, 700)])
+    np.testing.assert_array_equal(got, parts)
