@@ -24,6 +24,10 @@ NODES = {
 KERNELS = Extension('fatigue_node._kernels', ['fatigue_node/_kernels.c'],
                     extra_compile_args=['-O3', '-ffp-contract=off', '-fno-math-errno'],
                     optional=True)
+# The native streaming Welch worker (fatigue_node/spectral.py; a pthread per estimator).
+WELCH = Extension('fatigue_node._welch', ['fatigue_node/_welch.c'],
+                  extra_compile_args=['-O3', '-ffp-contract=off', '-fno-math-errno'],
+                  optional=True)
 LTI_KERNELS = Extension('suspension_sim._lti_kernels', ['suspension_sim/_lti_kernels.c'],
                         extra_compile_args=['-O3', '-ffp-contract=off'], optional=True)
 
@@ -37,7 +41,7 @@ setup(
         ('share/' + package_name + '/config', sorted(glob('config/*'))),
     ],
     install_requires=['setuptools'],
-    ext_modules=[KERNELS, LTI_KERNELS],
+    ext_modules=[KERNELS, WELCH, LTI_KERNELS],
     zip_safe=False,
     maintainer='suspension_fatigue maintainers',
     maintainer_email='maintainers@suspension-fatigue.invalid',

@@ -21,6 +21,8 @@ key                                       symbol     required
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -128,6 +130,13 @@ def _materials_in(path: Path, doc) -> Dict[str, Material]:
 
 def bundled_materials() -> Dict[str, Material]:
     """The bundled materials by name."""
+    return dict(_bundled())
+
+
+@functools.lru_cache(maxsize=1)
+def _bundled() -> Dict[str, Material]:
+    # Read once per process (a package data file; Material is immutable): every stage and
+    # replay asks for its material.
     return _materials_in(BUNDLED_FILE, read_yaml_file(BUNDLED_FILE, 'material'))
 
 

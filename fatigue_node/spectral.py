@@ -26,6 +26,8 @@ University of Warwick; Welch, P. D. (1967), IEEE Trans. Audio Electroacoust. 15(
 """
 from __future__ import annotations
 
+import functools
+import importlib
 import math
 from typing import Optional
 
@@ -44,6 +46,22 @@ __all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_d
 _STATE_KIND = 'fatigue_node.spectral.StreamingWelch'
 
 
+@functools.lru_cache(maxsize=1)
+def _import_native():
+    try:
+        return importlib.import_module('fatigue_node._welch')
+    except ImportError:
+        return None
+
+
+def native_welch():
+    """The native Welch worker module (``fatigue_node/_welch.c``), or None when it was not built.
+
+    Asked when an estimator is created (a test switches it off with monkeypatch).
+    """
+    return _import_native()
+
+
 class StreamingWelch:
     """Welch PSD of ``P`` channels accumulated block by block.
 
@@ -56,6 +74,15 @@ class StreamingWelch:
     or when :meth:`psd` or :meth:`get_state` needs them. The floating-point operations (and
     their grouping into each call's sum of periodograms) are exactly those of an eager
     computation, so the PSD does not depend on when the batches run.
+
+    With a power-of-two ``nperseg`` and the native module built (:func:`native_welch`), the
+    whole computation runs on the estimator's own native thread instead
+    (``fatigue_node/_welch.c``): :meth:`process` copies the block and queues it (one C call,
+    no GIL hand-over); the thread removes the means, windows, transforms (its own radix-2
+    real FFT, within ~1e-15 of ``np.fft.rfft`` relative to the spectrum's maximum) and sums
+    the periodograms call by call, as the eager computation; the static-mean sum is numpy's
+    ``x.sum(axis=0)`` per call. The getters join the queued blocks. The thread is joined when
+    the estimator is garbage-collected.
 
     Parameters
     ----------
@@ -81,9 +108,15 @@ class StreamingWelch:
         n = self.nperseg
         self._win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)     # periodic Hann
         self._scale = 1.0 / (self.fs * np.sum(self._win ** 2))
-        self._psd_sum = np.zeros((n // 2 + 1, self.P))
         self.segments = 0
         self.n = 0
+        self._vlen = 0                     # rows an eager estimator would hold in its buffer
+        mod = native_welch() if n & (n - 1) == 0 else None
+        # The native worker owns the rows, the PSD sum and the mean sum; else the fields below.
+        self._native = None if mod is None else mod.Welch(self.P, n, self._win, self._scale)
+        if self._native is not None:
+            return
+        self._psd_sum = np.zeros((n // 2 + 1, self.P))
         self._sum = np.zeros(self.P)       # for the static mean
         # Samples not consumed by a computed segment yet: _store[:_rows]. Its first row is the
         # start of the next segment to compute.
@@ -92,7 +125,6 @@ class StreamingWelch:
         self._groups: list = []            # segments completed by each process() call, pending
         self._worker = None                # thread of the compiled batches (created on use)
         self._pending: list = []           # their futures, in order
-        self._vlen = 0                     # rows an eager estimator would hold in its buffer
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -104,6 +136,14 @@ class StreamingWelch:
         x = np.asarray(x, dtype=float).reshape(-1, self.P)
         m = x.shape[0]
         self.n += m
+        if self._native is not None:
+            if x.flags.c_contiguous:
+                self._native.push(x)       # the worker sums it as x.sum(axis=0) would
+            else:                          # (numpy's order depends on the layout)
+                self._native.push(np.ascontiguousarray(x), x.sum(axis=0))
+            if m:
+                self._count(m)
+            return
         self._sum += x.sum(axis=0)
         if m == 0:
             return
@@ -115,13 +155,16 @@ class StreamingWelch:
                 self._store = store
         self._store[self._rows:self._rows + m] = x
         self._rows += m
-        # What an eager estimator would do with this call: segments completed, rows kept.
+        self._groups.append(self._count(m))
+
+    def _count(self, m: int) -> int:
+        """What an eager estimator does with a call of ``m`` rows: segments completed."""
         n, step = self.nperseg, self.step
         length = self._vlen + m
         count = 0 if length < n else (length - n) // step + 1
         self._vlen = length - count * step
-        self._groups.append(count)
         self.segments += count
+        return count
 
     def _flush(self) -> None:
         """Compute the pending segments' periodograms and add them, call by call."""
@@ -189,12 +232,13 @@ class StreamingWelch:
                                  nf - 2 if n % 2 == 0 else nf - 1, self._psd_sum)
 
     def __getstate__(self) -> dict:
-        # Copy/pickle: join the worker first; the copy starts its own worker when it needs one.
-        self._wait()
-        state = self.__dict__.copy()
-        state['_worker'] = None
-        state['_pending'] = []
-        return state
+        # Copy/pickle through the (JSON) state: joins the worker; the copy gets its own worker
+        # (native, or the numpy path where the native module is not built).
+        return self.get_state()
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state['P'], state['fs'], state['nperseg'])
+        self.set_state(state)
 
     def _wait(self) -> None:
         """Join the worker's pending batches (re-raising what failed there)."""
@@ -206,36 +250,59 @@ class StreamingWelch:
         """Mean periodogram [unit^2/Hz], shape (nperseg // 2 + 1, P); None before a segment."""
         if self.segments == 0:
             return None
+        return self._psd_total() / self.segments
+
+    def _psd_total(self) -> np.ndarray:
+        if self._native is not None:
+            return np.frombuffer(self._native.psd_sum()).reshape(self.nperseg // 2 + 1, self.P)
         self._flush()
         self._wait()
-        return self._psd_sum / self.segments
+        return self._psd_sum
+
+    def _mean_sum(self) -> np.ndarray:
+        if self._native is not None:
+            return np.frombuffer(self._native.mean_sum())
+        return self._sum
 
     def mean(self) -> np.ndarray:
         """Static mean of each channel over all samples seen."""
-        return self._sum / self.n if self.n else np.zeros(self.P)
+        return self._mean_sum() / self.n if self.n else np.zeros(self.P)
 
     def get_state(self) -> dict:
-        self._flush()
-        self._wait()
+        psd_sum = self._psd_total()
+        if self._native is not None:
+            buf = np.frombuffer(self._native.rows()).reshape(-1, self.P)
+        else:
+            buf = self._store[:self._rows]
         return {'kind': _STATE_KIND, 'P': self.P, 'fs': self.fs, 'nperseg': self.nperseg,
-                'buf': self._store[:self._rows].tolist(), 'psd_sum': self._psd_sum.tolist(),
-                'segments': self.segments, 'n': self.n, 'sum': self._sum.tolist()}
+                'buf': buf.tolist(), 'psd_sum': psd_sum.tolist(),
+                'segments': self.segments, 'n': self.n, 'sum': self._mean_sum().tolist()}
 
     def set_state(self, state: dict) -> None:
         if state.get('kind') != _STATE_KIND or state['P'] != self.P or \
                 state['nperseg'] != self.nperseg or state['fs'] != self.fs:
             raise StateError('StreamingWelch.set_state: state of another PSD estimator')
-        self._wait()
         buf = np.asarray(state['buf'], dtype=float).reshape(-1, self.P)
-        self._store = np.empty((max(buf.shape[0], self.nperseg)
-                                + self.BATCH_SEGMENTS * self.step, self.P))
-        self._store[:buf.shape[0]] = buf
-        self._rows = self._vlen = buf.shape[0]
-        self._groups = []
-        self._psd_sum = np.asarray(state['psd_sum'], dtype=float)
+        psd_sum = np.asarray(state['psd_sum'], dtype=float)
+        total = np.asarray(state['sum'], dtype=float)
+        if psd_sum.shape != (self.nperseg // 2 + 1, self.P) or total.shape != (self.P,):
+            raise StateError(f'StreamingWelch.set_state: psd_sum of shape {psd_sum.shape} and '
+                             f'sum of shape {total.shape}, expected '
+                             f'{(self.nperseg // 2 + 1, self.P)} and {(self.P,)}')
+        if self._native is not None:
+            self._native.load(psd_sum, total, np.ascontiguousarray(buf))
+        else:
+            self._wait()
+            self._store = np.empty((max(buf.shape[0], self.nperseg)
+                                    + self.BATCH_SEGMENTS * self.step, self.P))
+            self._store[:buf.shape[0]] = buf
+            self._rows = buf.shape[0]
+            self._groups = []
+            self._psd_sum = psd_sum
+            self._sum = total
+        self._vlen = buf.shape[0]
         self.segments = int(state['segments'])
         self.n = int(state['n'])
-        self._sum = np.asarray(state['sum'], dtype=float)
 
 
 def spectral_moments(f, G, orders=(0, 1, 2, 4)) -> dict:

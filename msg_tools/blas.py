@@ -9,16 +9,26 @@ that imported scipy before. :func:`one_blas_thread` loads both first.
 """
 from __future__ import annotations
 
+import functools
+
 __all__ = ['one_blas_thread']
+
+
+@functools.lru_cache(maxsize=1)
+def _controller():
+    """A ``ThreadpoolController`` of the BLAS libraries, made once after numpy's and scipy's
+    are loaded (making one scans every loaded library: ~2 ms, asked at every replay)."""
+    import numpy  # noqa: F401  (numpy's OpenBLAS)
+    import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS, loaded by scipy.linalg)
+    from threadpoolctl import ThreadpoolController
+    return ThreadpoolController()
 
 
 def one_blas_thread():
     """``threadpool_limits(limits=1)`` entered after numpy's and scipy's BLAS are loaded.
 
     Returns the limiter (a context manager; also effective at once, like
-    ``threadpool_limits``): ``with one_blas_thread(): ...``.
+    ``threadpool_limits``): ``with one_blas_thread(): ...``. The libraries are the ones
+    loaded at the first call (numpy's and scipy's, which it loads first).
     """
-    import numpy  # noqa: F401  (numpy's OpenBLAS)
-    import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS, loaded by scipy.linalg)
-    from threadpoolctl import threadpool_limits
-    return threadpool_limits(limits=1)
+    return _controller().limit(limits=1)

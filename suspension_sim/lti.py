@@ -16,7 +16,10 @@ recurrence runs in modal coordinates, one complex mode per real eigenvalue or co
 all modes at once as a scaled prefix sum (``xi[t] = lam^t sum lam^-s g[s]``: one matmul for
 the drive, one ``cumsum``, one matmul for the outputs per segment; per-mode
 ``scipy.signal.lfilter`` for modes too fast for the scaling); otherwise (defective or
-ill-conditioned eigenvectors) the general recurrence runs. All are exact and agree to
+ill-conditioned eigenvectors) the general recurrence runs. With the optional C extension
+(``_lti_kernels.modal_block``) the whole modal block step (drive, recurrence, outputs) is one
+compiled pass in a fixed order, reading the inputs in place and carrying the modal state
+exactly, so on that path any block split gives the same bits. All are exact and agree to
 rounding (``bench/sim.py``, ``docs/vehicle.md``).
 """
 from __future__ import annotations
@@ -195,9 +198,14 @@ class FOHSimulator:
         self.discrete = discretize_foh(model, dt)
         n = model.n_states
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
-        self.x: Optional[np.ndarray] = None
+        self._x: Optional[np.ndarray] = None
+        # compiled block path (modal_block): xi at the next sample (carried exactly between
+        # blocks, so any split gives the same bits) and at the last one (x computed on demand)
+        self._xi_next: Optional[np.ndarray] = None
+        self._xi_last: Optional[np.ndarray] = None
         self.u_last: Optional[np.ndarray] = None
         self.modal = modal_form(self.discrete) if fast else None
+        self._kernel_args: dict = {}               # per input-column map, for modal_block
         self._pow: Optional[np.ndarray] = None     # scan tables lam^t, lam^-t (modal path)
         self._ipow: Optional[np.ndarray] = None
         self._buffers: dict = {}                  # work arrays reused across blocks
@@ -207,14 +215,35 @@ class FOHSimulator:
         """True when the fast (diagonalized, lfilter) path is in use."""
         return self.modal is not None
 
+    @property
+    def x(self) -> Optional[np.ndarray]:
+        """The state vector at the last processed sample (n,), or None before the first."""
+        if self._x is None and self._xi_last is not None:
+            md = self.modal
+            self._x = (md.V @ (self._xi_last + md.G1 @ self.u_last)).real
+        return self._x
+
+    @x.setter
+    def x(self, value: Optional[np.ndarray]) -> None:
+        self._x, self._xi_last, self._xi_next = value, None, None
+
     def reset(self) -> None:
         self.x, self.u_last = None, None
 
     def get_state(self) -> dict:
-        """The streaming state as plain lists (JSON-serializable)."""
-        return {'version': self.STATE_VERSION, 'dt': self.dt,
-                'x': None if self.x is None else self.x.tolist(),
-                'u_last': None if self.u_last is None else self.u_last.tolist()}
+        """The streaming state as plain lists (JSON-serializable).
+
+        ``x`` and ``u_last`` define it; after a block on the compiled path ``xi`` (the modal
+        state at the next sample, re/im interleaved) is added, so a restored stream continues
+        with the same bits as an uninterrupted one (:meth:`set_state` uses it only when it
+        agrees with ``x`` to rounding, i.e. for the same modal basis)."""
+        x = self.x
+        state = {'version': self.STATE_VERSION, 'dt': self.dt,
+                 'x': None if x is None else x.tolist(),
+                 'u_last': None if self.u_last is None else self.u_last.tolist()}
+        if self._xi_next is not None:
+            state['xi'] = self._xi_next.view(float).tolist()
+        return state
 
     def set_state(self, state: dict) -> None:
         if state.get('version') != self.STATE_VERSION:
@@ -231,20 +260,140 @@ class FOHSimulator:
             raise StateError(f'simulator state shapes {x.shape}, {u.shape}; expected '
                              f'({self.model.n_states},), ({self.model.n_inputs},)')
         self.x, self.u_last = x, u
+        xi = state.get('xi')
+        md = self.modal
+        if xi is not None and md is not None:
+            xi = np.asarray(xi, dtype=float)
+            if xi.shape == (2 * md.lam.size,):
+                xi = xi.view(complex)
+                ref = md.LW @ x + md.G0 @ u
+                scale = max(np.abs(ref).max(), np.abs(xi).max())
+                if np.abs(xi - ref).max() <= 1e-8 * scale:
+                    self._xi_next = xi
 
-    def step_block(self, u: np.ndarray, return_states: bool = False):
+    def step_block(self, u: np.ndarray, return_states: bool = False, columns=None, out=None,
+                   offset=None):
         """Advance over input samples ``u`` (shape (k, m)); return outputs (k, p).
 
         With ``return_states`` also return the states at those samples (k, n).
+
+        Parameters
+        ----------
+        u : ndarray, shape (k, m), or (k, c) with ``columns``
+            Input samples (SI units of the model's inputs).
+        columns : sequence of int, optional
+            The model's inputs are columns ``columns`` (m of them) of ``u``; the compiled path
+            reads them in place (no copy).
+        out : ndarray, shape (k, p), float64, optional
+            Write the outputs here (may be a strided view, e.g. columns of a block array) and
+            return it. Not with ``return_states``.
+        offset : ndarray, shape (p,), optional
+            Constant added to every output row (e.g. a static preload). Not with
+            ``return_states``.
         """
         u = np.asarray(u, dtype=float)
-        if u.ndim != 2 or u.shape[1] != self.model.n_inputs:
-            raise ParameterError('u', f'an array of shape (k, {self.model.n_inputs})', u.shape)
+        m = self.model.n_inputs
+        if columns is not None:
+            columns = self._check_columns(u, columns)
+        elif u.ndim != 2 or u.shape[1] != m:
+            raise ParameterError('u', f'an array of shape (k, {m})', u.shape)
+        k = u.shape[0]
+        p = self.model.n_outputs
+        if return_states and (out is not None or offset is not None):
+            raise ParameterError('out', 'None with return_states=True', 'an array')
+        if out is not None and (not isinstance(out, np.ndarray) or out.dtype != np.float64
+                                or out.shape != (k, p)):
+            raise ParameterError('out', f'a float64 array of shape ({k}, {p})',
+                                 getattr(out, 'shape', type(out).__name__))
+        if offset is not None:
+            offset = np.asarray(offset, dtype=float)
+            if offset.shape != (p,):
+                raise ParameterError('offset', f'an array of shape ({p},)', offset.shape)
+        if k == 0:
+            Y = np.empty((0, p)) if out is None else out
+            return (Y, np.empty((0, self.model.n_states))) if return_states else Y
+        if self.modal is not None:
+            kernel = _compiled_block()
+            if kernel is not None:
+                return self._step_compiled(kernel, u, columns, return_states, out, offset)
+        if columns is not None:
+            u = u[:, list(columns)]
+        if out is not None or offset is not None:
+            Y = self._step_block(u, False)
+            if out is None:
+                out = Y
+            if offset is None:
+                out[...] = Y
+            else:
+                np.add(Y, offset, out=out)
+            return out
+        return self._step_block(u, return_states)
+
+    def _check_columns(self, u, columns) -> tuple:
+        key = columns if isinstance(columns, tuple) else tuple(columns)
+        c = u.shape[1] if u.ndim == 2 else -1
+        if (key, c) not in self._kernel_args:
+            m = self.model.n_inputs
+            ok = u.ndim == 2 and len(key) == m and all(
+                isinstance(i, (int, np.integer)) and not isinstance(i, bool) and 0 <= i < c
+                for i in key)
+            if not ok:
+                raise ParameterError('columns', f'{m} column indices into u (shape (k, c))',
+                                     f'{key} for u of shape {u.shape}')
+            idx = np.array(key, dtype=np.int64)
+            # the last row's inputs: a slice copy when the columns are adjacent (cheaper)
+            last = slice(key[0], key[0] + m) if key == tuple(range(key[0], key[0] + m)) \
+                else idx
+            self._kernel_args[(key, c)] = idx, last
+        return key
+
+    def _step_compiled(self, kernel, u, columns, return_states, out, offset):
+        """One block on the compiled path (``modal_block``): drive, recurrence and outputs
+        in one pass, inputs read in place, outputs written into ``out``."""
+        md = self.modal
+        c = -1 if columns is None else u.shape[1]
+        args = self._kernel_args.get((columns, c, return_states))
+        if args is None:
+            idx, last = (np.arange(self.model.n_inputs, dtype=np.int64), slice(None)) \
+                if columns is None else self._kernel_args[(columns, c)]
+            r2 = 2 * md.lam.size
+            if return_states:
+                M, cols, F = md.XYri, md.xy_cols, md.XYE
+            else:
+                M, cols, F = md.CVri, md.out_cols, md.ET
+            w = M.shape[1]
+            ic = np.zeros(0, np.int64) if md.in_cols is None else \
+                np.ascontiguousarray(idx[md.in_cols])
+            Gpi = np.zeros((0, r2)) if md.in_cols is None else md.Gpi
+            oc = np.zeros(0, np.int64) if cols is None else np.ascontiguousarray(idx[cols])
+            F = np.zeros((0, w)) if cols is None else F
+            args = self._kernel_args[(columns, c, return_states)] = (
+                idx, last, ic, np.ascontiguousarray(Gpi), np.ascontiguousarray(md.lam, complex),
+                np.ascontiguousarray(M), oc, np.ascontiguousarray(F), w)
+        idx, last, ic, Gpi, lam, M, oc, F, w = args
+        if self._xi_next is not None:
+            xi = self._xi_next.copy()
+        elif self.u_last is None:
+            u0 = u[0] if columns is None else u[0, idx]
+            xi = (md.W @ self.x0 - md.G1 @ u0).astype(complex)
+        else:
+            xi = (md.LW @ self.x + md.G0 @ self.u_last).astype(complex)
+        k = u.shape[0]
+        if out is None:
+            out = np.empty((k, w))              # fresh: the caller keeps it
+        xi_last = np.empty(lam.size, dtype=complex)
+        kernel(u, ic, Gpi, lam, xi, M, oc, F, offset, out, xi_last)
+        self.u_last = u[-1, last].copy()
+        self._x, self._xi_last, self._xi_next = None, xi_last, xi
+        if return_states:
+            n = self.model.n_states
+            return out[:, n:], out[:, :n]
+        return out
+
+    def _step_block(self, u, return_states):
+        """The numpy paths (general recurrence; modal scan / lfilter / modal_recursion)."""
         k = u.shape[0]
         d = self.discrete
-        if k == 0:
-            Y = np.empty((0, self.model.n_outputs))
-            return (Y, np.empty((0, self.model.n_states))) if return_states else Y
         x, u_prev = self.x, self.u_last
         if self.modal is not None:
             return self._step_modal(u, x, u_prev, return_states)
@@ -377,6 +526,29 @@ class FOHSimulator:
 
 
 _B01 = np.array([0.0, 1.0])
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_block():
+    """``suspension_sim._lti_kernels.modal_block`` (the whole modal block step in C), or
+    None: :meth:`FOHSimulator._step_modal` then runs (``modal_recursion`` or numpy).
+    Looked up once (asked per block)."""
+    try:
+        from . import _lti_kernels
+    except ImportError:
+        return None
+    return getattr(_lti_kernels, 'modal_block', None)
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_block_check():
+    """``suspension_sim._lti_kernels.block_check`` (finite columns and a uniform time step
+    in one pass, for the stages' common path), or None."""
+    try:
+        from . import _lti_kernels
+    except ImportError:
+        return None
+    return getattr(_lti_kernels, 'block_check', None)
 
 
 @functools.lru_cache(maxsize=1)

@@ -17,7 +17,7 @@ from msg_tools.errors import BlockError, ParameterError, StateError
 
 from .component import (ComponentParams, component_model, component_params_from_dict,
                         mount_force_channels, static_mount_forces)
-from .lti import FOHSimulator
+from .lti import FOHSimulator, _compiled_block_check
 
 __all__ = ['MountForceStage', 'BODY_MOTION_CHANNELS']
 
@@ -69,6 +69,7 @@ class MountForceStage:
         self.output_channels = mount_force_channels(self.component.mount_names)
         self._next_index: Optional[int] = None
         self._acc_columns = tuple(self.input_channels.index(c) for c in _ACC)
+        self._check_columns = np.array((0,) + self._acc_columns, dtype=np.int64)
 
     def process(self, block: Block) -> Block:
         """Mount forces [N] for one body-motion block (same time base).
@@ -79,9 +80,33 @@ class MountForceStage:
             Wrong channels, a non-finite time or acceleration, a time step other than
             ``dt``. The state is unchanged when it raises.
         """
-        if tuple(block.channels) != self.input_channels:
+        if block.channels != self.input_channels:
             raise BlockError('channels', ','.join(self.input_channels), ','.join(block.channels))
         samples = block.samples
+        k = samples.shape[0]
+        # Cheap checks first (exactly equivalent when they pass); the exact ones below decide
+        # and name the channel and sample when they do not.
+        if not self._quick_check(samples):
+            self._check(samples)
+        out = np.empty((k, 1 + self.static_forces.size))
+        out[:, 0] = samples[:, 0]
+        # inputs read in place from the body-motion columns, preload added, written into out
+        self.simulator.step_block(samples, columns=self._acc_columns, out=out[:, 1:],
+                                  offset=self.static_forces)
+        if k:
+            self._next_index = int(round(float(samples[-1, 0]) / self.dt)) + 1
+        return Block(self.output_channels, out)
+
+    def _quick_check(self, samples: np.ndarray) -> bool:
+        """True when :meth:`_check` passes, in one compiled pass (``block_check``: the same
+        floating-point tests); False when it may not (or without the extension)."""
+        check = _compiled_block_check()
+        return check is not None and check(samples, self._check_columns, self.dt,
+                                           DT_RELATIVE_TOLERANCE * self.dt)
+
+    def _check(self, samples: np.ndarray) -> None:
+        """Finite time and accelerations, time step ``dt``; BlockError naming the channel and
+        sample otherwise."""
         t = samples[:, 0]
         u = samples[:, self._acc_columns]
         if not (np.isfinite(u).all() and np.isfinite(t).all()):
@@ -96,13 +121,6 @@ class MountForceStage:
                 k = int(np.argmax(np.abs(d - self.dt)))
                 raise BlockError('data[t]', f"the stage's time step {self.dt!r} s",
                                  f'step {d[k]!r} s between samples {k} and {k + 1}')
-        Y = self.simulator.step_block(u)
-        out = np.empty((t.size, 1 + Y.shape[1]))
-        out[:, 0] = t
-        np.add(Y, self.static_forces, out=out[:, 1:])
-        if t.size:
-            self._next_index = int(np.rint(t[-1] / self.dt)) + 1
-        return Block(self.output_channels, out)
 
     def reset(self) -> None:
         """Forget the stream: the next block starts at rest relative to the body."""

@@ -138,6 +138,10 @@ def test_compiled_recurrence_equals_numpy_scan(car, monkeypatch):
         return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
 
     Yc, Xc = run()
+    monkeypatch.setattr(lti, '_compiled_block', lambda: None)
+    Ym, Xm = run()                      # modal_recursion + numpy products
+    assert _rel(Yc, Ym) < 1e-11
+    assert _rel(Xc, Xm) < 1e-11
     monkeypatch.setattr(lti, '_compiled_recursion', lambda: None)
     Yn, Xn = run()
     assert _rel(Yc, Yn) < 1e-11

@@ -11,10 +11,15 @@ from fatigue_node.spectral import (StreamingWelch, dirlik_damage, dirlik_pdf, go
                                    narrow_band_damage, spectral_moments)
 
 
-@pytest.mark.parametrize('kernels', ['compiled', 'numpy'])
+@pytest.mark.parametrize('kernels', ['native', 'compiled', 'numpy'])
 @pytest.mark.parametrize('nperseg', [256, 255])
 def test_streaming_welch_equals_scipy_any_split(kernels, nperseg, monkeypatch):
-    from fatigue_node import compiled
+    from fatigue_node import compiled, spectral
+    if kernels == 'native':
+        if spectral.native_welch() is None:
+            pytest.skip('_welch not built')
+    else:                       # the Python paths (native only for powers of two)
+        monkeypatch.setattr(spectral, 'native_welch', lambda: None)
     if kernels == 'numpy':
         monkeypatch.setattr(compiled, 'kernels', lambda: None)
     elif compiled.kernels() is None:
@@ -36,9 +41,10 @@ def test_streaming_welch_equals_scipy_any_split(kernels, nperseg, monkeypatch):
 def test_streaming_welch_compiled_equals_numpy_for_any_flush_batching(monkeypatch):
     """Both implementations sum the periodograms call by call: identical to rounding, and each
     is independent of when the batches are flushed (a state round trip flushes early)."""
-    from fatigue_node import compiled
+    from fatigue_node import compiled, spectral
     if compiled.kernels() is None:
         pytest.skip('C kernels not built')
+    monkeypatch.setattr(spectral, 'native_welch', lambda: None)     # the Python worker path
     x = np.random.default_rng(4).standard_normal((20000, 3)) * 1e6
     sizes = [1000] * 20
 

@@ -1,0 +1,275 @@
+"""The compiled modal block step (``suspension_sim/_lti_kernels.c`` ``modal_block``) against
+the numpy scan path, against ``scipy.signal.lsim`` (FOH), block-split invariance (bit for bit),
+and the mount-force stage's common path (``block_check``)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from msg_tools.blocks import Block
+from msg_tools.errors import BlockError, ParameterError
+from suspension_sim import lti
+from suspension_sim.lti import FOHSimulator, StateSpace
+from suspension_sim.vehicle import build_vehicle_model
+
+DT = 1e-3
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+def _road(n, seed=0):
+    rng = np.random.default_rng(seed)
+    z = np.cumsum(rng.normal(size=(n, 4)), axis=0) * 2e-4
+    return np.hstack([z, np.gradient(z, DT, axis=0)])
+
+
+def _needs_c():
+    if lti._compiled_block() is None:
+        pytest.skip('C kernels not built')
+
+
+def _numpy_only(monkeypatch):
+    monkeypatch.setattr(lti, '_compiled_block', lambda: None)
+    monkeypatch.setattr(lti, '_compiled_recursion', lambda: None)
+
+
+@pytest.fixture(scope='module')
+def car():
+    return build_vehicle_model({})
+
+
+@pytest.fixture(scope='module')
+def small():
+    """Two-mass oscillator (4 states, 2 inputs, 3 outputs, D nonzero)."""
+    A = np.array([[0, 1, 0, 0], [-400, -4, 200, 2], [0, 0, 0, 1], [100, 1, -300, -3.0]])
+    B = np.array([[0, 0], [1, 0], [0, 0], [0, 2.0]])
+    C = np.array([[1, 0, 0, 0], [0, 0, 1, 1], [-400, -4, 200, 2.0]])
+    D = np.array([[0, 0], [0, 0], [1, 0.0]])
+    return StateSpace(A, B, C, D)
+
+
+def test_compiled_equals_numpy_scan(car, monkeypatch):
+    _needs_c()
+    U = _road(3000, seed=3)
+    cuts = [0, 1, 777, 2048, 3000]
+
+    def run(states):
+        sim = FOHSimulator(car, DT)
+        parts = [sim.step_block(U[a:b], return_states=states) for a, b in zip(cuts[:-1], cuts[1:])]
+        return parts, sim.x
+
+    for states in (False, True):
+        c, xc = run(states)
+        with monkeypatch.context() as mp:
+            _numpy_only(mp)
+            n, xn = run(states)
+        if states:
+            for i in (0, 1):
+                assert _rel(np.vstack([p[i] for p in c]), np.vstack([p[i] for p in n])) < 1e-12
+        else:
+            assert _rel(np.vstack(c), np.vstack(n)) < 1e-12
+        assert _rel(xc, xn) < 1e-12
+
+
+def test_compiled_equals_lsim(small):
+    """An independent reference: lsim's FOH (linear interpolation) response, x0 nonzero."""
+    _needs_c()
+    n = 2000
+    rng = np.random.default_rng(5)
+    U = np.cumsum(rng.normal(size=(n, 2)), axis=0)
+    T = np.arange(n) * DT
+    x0 = np.array([1e-3, 0.0, -2e-3, 0.1])
+    _, y_ref, x_ref = scipy.signal.lsim((small.A, small.B, small.C, small.D), U, T, X0=x0)
+    sim = FOHSimulator(small, DT, x0=x0)
+    assert sim.uses_modal_form
+    Y, X = sim.step_block(U, return_states=True)
+    assert _rel(Y, y_ref) < 1e-10
+    assert _rel(X, x_ref) < 1e-10
+
+
+@pytest.mark.parametrize('states', [False, True])
+def test_any_split_gives_the_same_bits(car, states):
+    _needs_c()
+    U = _road(2500, seed=9)
+    whole = FOHSimulator(car, DT).step_block(U, return_states=states)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        cuts = np.unique(np.r_[0, rng.integers(0, 2500, 12), 1, 2, 2500])
+        sim = FOHSimulator(car, DT)
+        parts = [sim.step_block(U[a:b], return_states=states) for a, b in zip(cuts[:-1], cuts[1:])]
+        if states:
+            assert np.array_equal(np.vstack([p[0] for p in parts]), whole[0])
+            assert np.array_equal(np.vstack([p[1] for p in parts]), whole[1])
+        else:
+            assert np.array_equal(np.vstack(parts), whole)
+
+
+def test_state_round_trip_keeps_the_bits(car):
+    """get_state / JSON / set_state mid-stream continues with the same bits (the modal
+    state is carried) and a state without it still continues to rounding."""
+    _needs_c()
+    U = _road(1500, seed=4)
+    whole = FOHSimulator(car, DT).step_block(U)
+    a = FOHSimulator(car, DT)
+    first = a.step_block(U[:600])
+    state = json.loads(json.dumps(a.get_state()))
+    b = FOHSimulator(car, DT)
+    b.set_state(state)
+    assert np.array_equal(np.vstack([first, b.step_block(U[600:])]), whole)
+    del state['xi']
+    c = FOHSimulator(car, DT)
+    c.set_state(state)
+    assert _rel(np.vstack([first, c.step_block(U[600:])]), whole) < 1e-12
+    # a modal state from another basis (here: scaled) is not trusted: x decides
+    state['xi'] = [v * 3.0 for v in a.get_state()['xi']]
+    d = FOHSimulator(car, DT)
+    d.set_state(state)
+    assert _rel(np.vstack([first, d.step_block(U[600:])]), whole) < 1e-12
+
+
+def test_short_blocks_and_first_block(small, monkeypatch):
+    """k = 0 and k = 1 blocks, and the first block (no state yet) with x0, both paths."""
+    U = np.random.default_rng(2).normal(size=(40, 2))
+    x0 = np.array([1e-3, 0.0, 0.0, 0.0])
+
+    def run():
+        sim = FOHSimulator(small, DT, x0=x0)
+        assert sim.step_block(U[:0]).shape == (0, 3)
+        y0, x_0 = sim.step_block(U[:1], return_states=True)
+        np.testing.assert_allclose(x_0[0], x0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(y0[0], small.C @ x0 + small.D @ U[0], rtol=1e-12, atol=1e-15)
+        parts = [y0] + [sim.step_block(U[i:i + 1]) for i in range(1, 40)]
+        assert sim.step_block(U[:0], return_states=True)[1].shape == (0, 4)
+        return np.vstack(parts)
+
+    c = run()
+    _numpy_only(monkeypatch)
+    assert _rel(c, run()) < 1e-12
+
+
+def test_columns_out_offset(small, monkeypatch):
+    """Inputs read from columns of a wider array, outputs written into a strided view with
+    a constant row added: the same as the plain call, on both paths."""
+    rng = np.random.default_rng(8)
+    S = rng.normal(size=(300, 6))
+    offset = np.array([1.0, -2.0, 3.0])
+
+    def run():
+        plain = FOHSimulator(small, DT).step_block(np.ascontiguousarray(S[:, [4, 1]]))
+        sim = FOHSimulator(small, DT)
+        block = np.zeros((300, 4))
+        got = sim.step_block(S, columns=(4, 1), out=block[:, 1:], offset=offset)
+        assert np.shares_memory(got, block) and np.all(block[:, 0] == 0)
+        np.testing.assert_allclose(block[:, 1:], plain + offset, rtol=1e-13, atol=1e-12)
+        return block
+
+    c = run()
+    _numpy_only(monkeypatch)
+    assert _rel(c, run()) < 1e-12
+
+
+def test_bad_arguments(small):
+    sim = FOHSimulator(small, DT)
+    with pytest.raises(ParameterError, match='columns'):
+        sim.step_block(np.zeros((5, 3)), columns=(0, 3))
+    with pytest.raises(ParameterError, match='out'):
+        sim.step_block(np.zeros((5, 2)), out=np.zeros((5, 2)))
+    with pytest.raises(ParameterError, match='offset'):
+        sim.step_block(np.zeros((5, 2)), offset=np.zeros(2))
+    with pytest.raises(ParameterError, match='return_states'):
+        sim.step_block(np.zeros((5, 2)), return_states=True, offset=np.zeros(3))
+
+
+def test_bad_buffer_is_a_clear_error():
+    _needs_c()
+    from suspension_sim import _lti_kernels as K
+    r, w = 2, 3
+    args = [np.zeros((4, 2)), np.zeros(1, np.int64), np.zeros((1, 2 * r)), np.full(r, 0.5 + 0j),
+            np.zeros(r, complex), np.zeros((2 * r, w)), np.zeros(0, np.int64), np.zeros((0, w)),
+            None, np.zeros((4, w)), np.zeros(r, complex)]
+    K.modal_block(*args)
+    bad = list(args)
+    bad[0] = np.zeros((4, 2), dtype=np.float32)
+    with pytest.raises(ValueError, match='modal_block: u: expected a 2-D float64'):
+        K.modal_block(*bad)
+    bad = list(args)
+    bad[4] = np.zeros(r, complex)[::-1].copy()
+    bad[4].setflags(write=False)
+    with pytest.raises(ValueError, match='xi: expected a C-contiguous writable'):
+        K.modal_block(*bad)
+    bad = list(args)
+    bad[1] = np.array([2], np.int64)
+    with pytest.raises(ValueError, match='in_cols: a column index outside u'):
+        K.modal_block(*bad)
+    bad = list(args)
+    bad[9] = np.zeros((3, w))
+    with pytest.raises(ValueError, match=r'out must have shape \(len\(u\), w\)'):
+        K.modal_block(*bad)
+
+
+@pytest.fixture(scope='module')
+def mount_stage_and_blocks():
+    from suspension_fatigue.config import load_pipeline_params
+    from suspension_sim.mounts_stage import MountForceStage
+    p = load_pipeline_params(None, [], duration=60.0)
+    stage = MountForceStage(p['mount_force'], p.dt, p['vehicle_sim'])
+    rng = np.random.default_rng(6)
+    S = rng.normal(size=(1200, 10))
+    S[:, 0] = np.arange(1200) * p.dt
+    return stage, S, p
+
+
+def test_mount_stage_compiled_equals_numpy(mount_stage_and_blocks, monkeypatch):
+    from suspension_sim.mounts_stage import MountForceStage
+    _, S, p = mount_stage_and_blocks
+
+    def run():
+        st = MountForceStage(p['mount_force'], p.dt, p['vehicle_sim'])
+        return np.vstack([st.process(Block(st.input_channels, S[a:b])).samples
+                          for a, b in ((0, 500), (500, 501), (501, 1200))])
+
+    c = run()
+    _numpy_only(monkeypatch)
+    monkeypatch.setattr(lti, '_compiled_block_check', lambda: None)
+    import suspension_sim.mounts_stage as ms
+    monkeypatch.setattr(ms, '_compiled_block_check', lambda: None)
+    n = run()
+    assert np.array_equal(c[:, 0], n[:, 0])
+    assert _rel(c[:, 1:], n[:, 1:]) < 1e-12
+
+
+@pytest.mark.parametrize('row,col,value,match', [
+    (7, 8, np.nan, "channel 'pitch_acc' at sample 7"),
+    (0, 0, np.inf, "channel 't' at sample 0"),
+    (3, 0, 0.5, 'between samples 2 and 3'),
+])
+def test_mount_stage_errors_name_channel_and_sample(mount_stage_and_blocks, row, col, value,
+                                                    match):
+    stage, S, _ = mount_stage_and_blocks
+    bad = S[:20].copy()
+    bad[row, col] = value
+    before = stage.get_state()
+    with pytest.raises(BlockError, match=match):
+        stage.process(Block(stage.input_channels, bad))
+    assert stage.get_state() == before
+    one = S[:1].copy()
+    one[0, 0] = np.nan
+    with pytest.raises(BlockError, match="channel 't' at sample 0"):
+        stage.process(Block(stage.input_channels, one))
+
+
+def test_mount_stage_ignores_unused_channels(mount_stage_and_blocks):
+    """Non-finite values in channels that do not drive the model are accepted as recorded."""
+    from suspension_sim.mounts_stage import MountForceStage
+    _, S, p = mount_stage_and_blocks
+    st = MountForceStage(p['mount_force'], p.dt, p['vehicle_sim'])
+    ref = st.process(Block(st.input_channels, S[:50])).samples
+    bad = S[:50].copy()
+    bad[:, 1:7] = np.nan
+    st.reset()
+    assert np.array_equal(st.process(Block(st.input_channels, bad)).samples, ref)
