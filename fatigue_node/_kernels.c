@@ -21,6 +21,7 @@
  *   per-call sums).
  *
  * - block_check: finite values and a regular time column in one pass.
+ * - StressWorker: stress_equivalent on a persistent native thread (start, then wait).
  *
  * Every function checks the buffers it is given (C-contiguous, item type and size) and raises
  * ValueError naming the argument otherwise; the loops run without the GIL.
@@ -675,6 +676,161 @@ static PyObject *stress_equivalent(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* StressWorker: the same stress_equivalent computation run by a persistent native thread,
+ * so a caller can start a block's stress and do other work (e.g. the previous block's
+ * rainflow) meanwhile: submit(f, n, F, ld, HC, P, method, out) holds the buffers and returns
+ * at once; wait() (GIL released) returns when out is written. One job at a time; the thread
+ * never touches Python objects. In a forked child (the thread does not exist there) submit
+ * computes synchronously. */
+typedef struct {
+    PyObject_HEAD
+    pthread_t th;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int started, busy, quit, fail;
+    pid_t pid;
+    stress_job_t job;
+    buf_t b[3];
+} StressWorkerObject;
+
+static void *stress_worker_main(void *arg)
+{
+    StressWorkerObject *w = arg;
+    pthread_mutex_lock(&w->mu);
+    for (;;) {
+        while (!w->quit && w->busy != 1)
+            pthread_cond_wait(&w->cv, &w->mu);
+        if (w->quit) break;
+        stress_job_t job = w->job;
+        pthread_mutex_unlock(&w->mu);
+        stress_run(&job);
+        pthread_mutex_lock(&w->mu);
+        w->fail = job.fail;
+        w->busy = 2;                    /* done */
+        pthread_cond_broadcast(&w->cv);
+    }
+    pthread_mutex_unlock(&w->mu);
+    return NULL;
+}
+
+static PyObject *StressWorker_new(PyTypeObject *type, PyObject *args, PyObject *kw)
+{
+    if (!PyArg_ParseTuple(args, ""))
+        return NULL;
+    StressWorkerObject *w = (StressWorkerObject *)type->tp_alloc(type, 0);
+    if (!w) return NULL;
+    pthread_mutex_init(&w->mu, NULL);
+    pthread_cond_init(&w->cv, NULL);
+    w->pid = getpid();
+    if (pthread_create(&w->th, NULL, stress_worker_main, w) == 0)
+        w->started = 1;
+    return (PyObject *)w;
+}
+
+/* Join the running job (if any) and release its buffers; returns the job's fail flag. */
+static int stress_worker_join(StressWorkerObject *w)
+{
+    int fail = 0;
+    if (w->busy) {
+        Py_BEGIN_ALLOW_THREADS
+        pthread_mutex_lock(&w->mu);
+        while (w->busy != 2)
+            pthread_cond_wait(&w->cv, &w->mu);
+        w->busy = 0;
+        fail = w->fail;
+        pthread_mutex_unlock(&w->mu);
+        Py_END_ALLOW_THREADS
+        release(w->b, 3);
+    }
+    return fail;
+}
+
+static void StressWorker_dealloc(StressWorkerObject *w)
+{
+    if (w->started && w->pid == getpid()) {
+        stress_worker_join(w);
+        pthread_mutex_lock(&w->mu);
+        w->quit = 1;
+        pthread_cond_broadcast(&w->cv);
+        pthread_mutex_unlock(&w->mu);
+        Py_BEGIN_ALLOW_THREADS
+        pthread_join(w->th, NULL);
+        Py_END_ALLOW_THREADS
+    }
+    pthread_mutex_destroy(&w->mu);
+    pthread_cond_destroy(&w->cv);
+    Py_TYPE(w)->tp_free((PyObject *)w);
+}
+
+static PyObject *StressWorker_submit(StressWorkerObject *w, PyObject *args)
+{
+    PyObject *of, *oh, *oout;
+    Py_ssize_t n, F, ld, P;
+    int method;
+    if (!PyArg_ParseTuple(args, "OnnnOniO", &of, &n, &F, &ld, &oh, &P, &method, &oout))
+        return NULL;
+    if (n < 0 || F < 1 || ld < F || P < 1 || method < 0 || method > 1) {
+        PyErr_SetString(PyExc_ValueError, "StressWorker.submit: bad size, stride or method");
+        return NULL;
+    }
+    if (w->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "StressWorker.submit: a job is running (wait first)");
+        return NULL;
+    }
+    buf_t b[3];
+    memset(b, 0, sizeof b);
+    if (get_buf(of, &b[0], 'd', 0, n ? (n - 1) * ld + F : 0, "forces") ||
+        get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
+        get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
+        release(b, 3);
+        return NULL;
+    }
+    stress_job_t job = {b[0].view.buf, ld, F, P, b[1].view.buf, method, b[2].view.buf, 0, n, 0};
+    if (!w->started || w->pid != getpid()) {
+        int fail;
+        Py_BEGIN_ALLOW_THREADS
+        stress_run(&job);
+        Py_END_ALLOW_THREADS
+        fail = job.fail;
+        release(b, 3);
+        if (fail) return PyErr_NoMemory();
+        Py_RETURN_NONE;
+    }
+    memcpy(w->b, b, sizeof b);
+    pthread_mutex_lock(&w->mu);
+    w->job = job;
+    w->fail = 0;
+    w->busy = 1;
+    pthread_cond_broadcast(&w->cv);
+    pthread_mutex_unlock(&w->mu);
+    Py_RETURN_NONE;
+}
+
+static PyObject *StressWorker_wait(StressWorkerObject *w, PyObject *noargs)
+{
+    if (stress_worker_join(w)) return PyErr_NoMemory();
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef StressWorker_methods[] = {
+    {"submit", (PyCFunction)StressWorker_submit, METH_VARARGS,
+     "submit(f, n, F, ld, HC, P, method, out): start stress_equivalent on the worker."},
+    {"wait", (PyCFunction)StressWorker_wait, METH_NOARGS,
+     "Wait for the submitted job (out is then written); no-op when none."},
+    {NULL, NULL, 0, NULL}
+};
+
+static PyTypeObject StressWorkerType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "fatigue_node._kernels.StressWorker",
+    .tp_basicsize = sizeof(StressWorkerObject),
+    .tp_dealloc = (destructor)StressWorker_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "A native thread computing stress_equivalent jobs one at a time.",
+    .tp_methods = StressWorker_methods,
+    .tp_new = StressWorker_new,
+};
+
 /* Miner damage of rainflow cycles: fatigue_node/sn.py SNCurve.cycle_damage, operation for
  * operation (equivalent_amplitude then inverse_life, then times the count), so the same bits
  * as its numpy code. Codes: method 0 goodman, 1 gerber, 2 morrow, 3 swt, 4 none; extension 0
@@ -886,4 +1042,16 @@ static struct PyModuleDef module = {
     NULL, NULL, NULL, NULL
 };
 
-PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__kernels(void)
+{
+    if (PyType_Ready(&StressWorkerType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    Py_INCREF(&StressWorkerType);
+    if (PyModule_AddObject(m, "StressWorker", (PyObject *)&StressWorkerType) < 0) {
+        Py_DECREF(&StressWorkerType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -299,33 +299,43 @@ class StressModel:
         if method == 'component':
             k = STRESS_COMPONENTS.index(component)
             return _product(f, self._HC[:, k * P:(k + 1) * P])
-        kernels = compiled.kernels()
-        if kernels is not None:
+        call = self._kernel_call(f, method)
+        if call is not None:
             # The C kernel: product and equivalent stress fused per sample (fma() in channel
-            # order: the same bits on every CPU, within ~1e-16 of the BLAS product). Rows are
-            # read in place when only the row stride differs (the force columns of a block).
-            F = f.shape[1]
-            if not (f.dtype == np.float64 and f.strides[1] == 8 and f.strides[0] % 8 == 0
-                    and f.strides[0] >= 8 * F and f.base is not None
-                    and f.base.flags.c_contiguous and f.base.dtype == np.float64
-                    and f.base.ndim == 2 and f.base.strides[0] == f.strides[0]):
-                f = np.ascontiguousarray(f, dtype=float)
-                base, offset, ld = f, 0, F
-            else:
-                base, ld = f.base, f.strides[0] // 8
-                offset = (f.__array_interface__['data'][0]
-                          - base.__array_interface__['data'][0]) // 8
-            out = np.empty((f.shape[0], P))
-            src = base.reshape(-1)[offset:] if offset else base
-            kernels.stress_equivalent(src, f.shape[0], F, ld, self._HC, P,
-                                      _METHOD_CODE[method], STRESS_THREADS, out)
-            return out
+            # order: the same bits on every CPU, within ~1e-16 of the BLAS product).
+            kernels, args = call
+            kernels.stress_equivalent(*args[:-1], STRESS_THREADS, args[-1])
+            return args[-1]
         c = _product(f, self._HC)
         # One copy into component-major contiguous blocks: the kernel's element-wise passes
         # then run as single loops instead of one short loop per row (same floats).
         comp = np.empty((3, f.shape[0], P))
         np.copyto(comp, c.reshape(f.shape[0], 3, P).transpose(1, 0, 2))
         return _equivalent_kernel(comp[0], comp[1], comp[2], method)
+
+    def _kernel_call(self, f: np.ndarray, method: str):
+        """``(kernels, args)`` for the C kernel on checked forces ``f (n, F)``:
+        ``args = (forces, n, F, ld, HC, P, method_code, out)`` with ``out`` a fresh (n, P)
+        array; None when numpy does it (no build, or the ``'component'`` method). Rows are
+        read in place when only the row stride differs (the force columns of a block)."""
+        kernels = compiled.kernels()
+        if kernels is None or method not in _METHOD_CODE:
+            return None
+        F = f.shape[1]
+        if not (f.dtype == np.float64 and f.strides[1] == 8 and f.strides[0] % 8 == 0
+                and f.strides[0] >= 8 * F and f.base is not None
+                and f.base.flags.c_contiguous and f.base.dtype == np.float64
+                and f.base.ndim == 2 and f.base.strides[0] == f.strides[0]):
+            f = np.ascontiguousarray(f, dtype=float)
+            base, offset, ld = f, 0, F
+        else:
+            base, ld = f.base, f.strides[0] // 8
+            offset = (f.__array_interface__['data'][0]
+                      - base.__array_interface__['data'][0]) // 8
+        src = base.reshape(-1)[offset:] if offset else base
+        out = np.empty((f.shape[0], self.n_probes))
+        return kernels, (src, f.shape[0], F, ld, self._HC, self.n_probes, _METHOD_CODE[method],
+                         out)
 
     def select_probes(self, keep) -> 'StressModel':
         """A model with only the probes where ``keep`` (bool mask or names) is true."""

@@ -82,8 +82,8 @@ class OfflinePipeline:
         if name in self.keep:
             self.blocks[name].append(block)
 
-    def feed(self, block: Block) -> Block:
-        """Process one block of the ``start`` stream; return the damage block."""
+    def _upstream(self, block: Block) -> Block:
+        """The stages before the fatigue stage: the ``mounts/forces`` block of ``block``."""
         self.continuity.check(block)
         self.samples += block.n
         self.t_last = float(block.t[-1])
@@ -97,23 +97,52 @@ class OfflinePipeline:
         if self.start in ('road', 'body_motion'):
             self._keep('body_motion', block)
             block = self.mounts.process(block)
-        self._keep('mount_forces', block)
-        damage = self.fatigue.process(block)
+        return block
+
+    def _downstream(self, forces: Block, prepared=None) -> Block:
+        self._keep('mount_forces', forces)
+        damage = self.fatigue.process(forces, prepared)
         self._keep('damage', damage)
         if 'stress' in self.keep and self.fatigue.last_stress_block is not None:
             self.blocks['stress'].append(self.fatigue.last_stress_block)
         return damage
 
+    def feed(self, block: Block) -> Block:
+        """Process one block of the ``start`` stream; return the damage block."""
+        return self._downstream(self._upstream(block))
+
     def run(self, blocks: Iterable[Block],
             progress: Optional[Callable[[float], None]] = None) -> PipelineResult:
         """Feed every block, finish the fatigue stage and return the result (one BLAS
-        thread, as the nodes run)."""
+        thread, as the nodes run).
+
+        One block ahead: while the fatigue stage counts block k, block k+1 has been through
+        the upstream stages and its stress is computed on the fatigue stage's native thread
+        (:meth:`FatigueStage.prepare`). The same operations on the same blocks as
+        :meth:`feed` block by block (the same numbers); an error in block k+1 is raised after
+        block k is done, as it would be.
+        """
         from msg_tools.blas import one_blas_thread
         with one_blas_thread():
+            pending = None                  # (forces, prepared, t_end) of block k
             for block in blocks:
-                self.feed(block)
+                try:
+                    forces = self._upstream(block)
+                    ahead = (forces, self.fatigue.prepare(forces), float(block.t[-1]))
+                    error = None
+                except Exception as exc:     # raised once block k is done, as feed() would
+                    ahead, error = None, exc
+                if pending is not None:
+                    self._downstream(pending[0], pending[1])
+                    if progress is not None:
+                        progress(pending[2])
+                if error is not None:
+                    raise error
+                pending = ahead
+            if pending is not None:
+                self._downstream(pending[0], pending[1])
                 if progress is not None:
-                    progress(float(block.t[-1]))
+                    progress(pending[2])
             return self.finish()
 
     def finish(self) -> PipelineResult:

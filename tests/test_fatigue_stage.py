@@ -212,3 +212,59 @@ def test_compiled_block_check_codes():
     assert k.block_check(s[:, 1:].copy(), 500, 6, 0.0, 0.0) == 0     # values only
     with pytest.raises(ValueError, match='samples: expected at least'):
         k.block_check(s, 501, 7, 0.001, tol)
+
+
+def test_prepared_blocks_give_the_rows_of_process():
+    """prepare() (stress started on the stage's native thread) one block ahead, then
+    process(block, prepared): the rows of plain process() bit for bit; a prepared block of
+    another stage, or not this block, is refused; an overlapping prepared block is refused
+    with the state unchanged."""
+    sm, _ = model()
+    F = forces(5000, seed=3)
+    cuts = list(range(400, 5000, 400))
+    plain = FatigueStage({}, sm)
+    want = [plain.process(b).samples for b in blocks(F, cuts)]
+    stage = FatigueStage({}, sm)
+    bs = list(blocks(F, cuts))
+    got, pending = [], None
+    for b in bs:
+        nxt = (b, stage.prepare(b))
+        if pending is not None:
+            got.append(stage.process(*pending).samples)
+        pending = nxt
+    got.append(stage.process(*pending).samples)
+    np.testing.assert_array_equal(np.vstack(got), np.vstack(want))
+    other = FatigueStage({}, sm)
+    with pytest.raises(StateError, match='not this block'):
+        other.process(bs[0], stage.prepare(bs[0]))
+    with pytest.raises(StateError, match='not this block'):
+        stage.process(bs[1], stage.prepare(bs[0]))
+    before = json.dumps(stage.get_state())
+    with pytest.raises(BlockError, match='overlap'):
+        stage.process(bs[2], stage.prepare(bs[2]))
+    assert json.dumps(stage.get_state()) == before
+
+
+def test_stress_workers_are_joined_when_stages_die():
+    """Each stage's native stress thread ends with the stage (no thread left behind)."""
+    import gc
+    import os
+    from fatigue_node import compiled
+    if compiled.kernels() is None:
+        pytest.skip('C kernels not built')
+
+    def threads():
+        return len(os.listdir('/proc/self/task'))
+
+    sm, _ = model()
+    F = forces(1000, seed=4)
+    gc.collect()
+    before = threads()
+    for _ in range(20):
+        stage = FatigueStage({'spectral_nperseg': 0}, sm)
+        for b in blocks(F, [500]):
+            stage.process(b, stage.prepare(b))
+        assert stage._stress_worker is not None
+    del stage
+    gc.collect()
+    assert threads() == before

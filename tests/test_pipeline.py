@@ -79,6 +79,38 @@ def test_offline_gap_is_detected_and_flagged():
     assert s['gaps']['missing_samples'] == p['road_profile']['block_size']
 
 
+def test_run_one_block_ahead_equals_feeding_block_by_block():
+    """run() prepares block k+1 (upstream stages, stress on the native thread) while block k
+    is counted: the same numbers, bit for bit, as feed() one block at a time."""
+    p = _params(2.0, block_size=250)
+    ahead = OfflinePipeline(p, 'road', keep=('damage',))
+    a = ahead.run(road_blocks(p))
+    step = OfflinePipeline(p, 'road', keep=('damage',))
+    for block in road_blocks(p):
+        step.feed(block)
+    b = step.finish()
+    assert json.dumps(a.summary, sort_keys=True) == json.dumps(b.summary, sort_keys=True)
+    np.testing.assert_array_equal(np.vstack([d.samples for d in a.blocks['damage']]),
+                                  np.vstack([d.samples for d in b.blocks['damage']]))
+
+
+def test_run_raises_a_bad_block_after_the_blocks_before_it():
+    """An error found while preparing block k+1 surfaces once block k is counted."""
+    from msg_tools.blocks import Block
+    from msg_tools.errors import BlockError
+    p = _params(2.0, block_size=250)
+    blocks = list(road_blocks(p))
+    bad = blocks[3].samples.copy()
+    bad[10, 1] = np.nan
+    blocks[3] = Block(blocks[3].channels, bad)
+    pipe = OfflinePipeline(p, 'road')
+    done = []
+    with pytest.raises(BlockError, match='finite'):
+        pipe.run(blocks, progress=done.append)
+    assert pipe.fatigue.samples == 3 * 250
+    assert done == [float(b.t[-1]) for b in blocks[:3]]
+
+
 # --------------------------------------------------------------------------- live graph
 @pytest.fixture
 def one_run(ros_env, tmp_path_factory):
