@@ -34,6 +34,9 @@
 #include <string.h>
 #include <pthread.h>
 #include <unistd.h>
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 typedef struct {
     Py_buffer view;
@@ -94,95 +97,143 @@ typedef struct {
     int overflow;
 } rf_job_t;
 
-static inline __attribute__((always_inline)) Py_ssize_t rainflow_rows(rf_job_t *J)
+/* Signal p turns at sample j (k0 + j): its last point xl (sample j - 1) is a reversal.
+ * Push it and close the cycles it completes (the three-point rule; ASTM E1049-85 5.4.4).
+ * Returns nonzero on a capacity overflow (a caller bug). */
+static inline __attribute__((always_inline)) int
+rf_reversal(rf_job_t *J, Py_ssize_t p, double xl, Py_ssize_t j, Py_ssize_t *pnc)
 {
-    const double *restrict x = J->x;
-    const Py_ssize_t m = J->m, P = J->P, cap = J->cap, ncap = J->ncap;
-    const long long k0 = J->k0;
-    double *restrict x_last = J->x_last, *restrict d_last = J->d_last;
-    double *restrict rv_all = J->rv_all, *restrict cyc = J->cyc, *restrict head_v = J->head_v;
-    int64_t *restrict ri_all = J->ri_all, *restrict rlen = J->rlen, *restrict own = J->own;
-    double *restrict dd = J->dd;
-    Py_ssize_t nc = 0;
+    const Py_ssize_t cap = J->cap;
+    double *rv = J->rv_all + p * cap;
+    int64_t *ri = J->ri_all + p * cap;
+    Py_ssize_t n = (Py_ssize_t)J->rlen[p], nc = *pnc;
     int overflow = 0;
-    /* Sample by sample, all signals at once: the slopes and the no-reversal update are
-     * vectorised loops over the signals; only a signal turning at this sample enters the
-     * (scalar) stack code. Each signal sees exactly its sequential algorithm, so its cycles
-     * come out in the reference's order (the signals interleave in the output). */
-    for (Py_ssize_t j = 0; j < m && !overflow; j++) {
-        const double *row = x + j * P;
-        int64_t any = 0;
-        for (Py_ssize_t p = 0; p < P; p++) {
-            double d = row[p] - x_last[p];
-            dd[p] = d;
-            any |= (int64_t)(d_last[p] * d < 0.0);
+    if (n >= cap) return 1;
+    rv[n] = xl;
+    ri[n] = J->k0 + j - 1;
+    n++;
+    while (n >= 3) {
+        double x2 = rv[n - 2], x1 = rv[n - 3];
+        double X = fabs(xl - x2), Y = fabs(x2 - x1);
+        if (X < Y)
+            break;
+        if (nc >= J->ncap) { overflow = 1; break; }
+        double *c = J->cyc + 5 * nc;
+        c[0] = Y;
+        c[1] = 0.5 * (x1 + x2);
+        J->own[nc] = p;
+        if (n == 3) {
+            /* Y holds the starting point: half cycle, drop the starting point. */
+            c[2] = 0.5;
+            c[3] = (double)ri[0];
+            c[4] = (double)ri[1];
+            J->head_v[nc] = rv[0];
+            rv[0] = rv[1]; ri[0] = ri[1];
+            rv[1] = rv[2]; ri[1] = ri[2];
+            n = 2;
+        } else {
+            c[2] = 1.0;
+            c[3] = (double)ri[n - 3];
+            c[4] = (double)ri[n - 2];
+            rv[n - 3] = rv[n - 1];
+            ri[n - 3] = ri[n - 1];
+            n -= 2;
         }
-        if (any) {
-            for (Py_ssize_t p = 0; p < P; p++) {
-                if (!(d_last[p] * dd[p] < 0.0))
-                    continue;
-                /* x_last[p] is a reversal; its last sample is the one before this one. */
-                double *rv = rv_all + p * cap;
-                int64_t *ri = ri_all + p * cap;
-                Py_ssize_t n = (Py_ssize_t)rlen[p];
-                double xl = x_last[p];
-                if (n >= cap) { overflow = 1; break; }
-                rv[n] = xl;
-                ri[n] = k0 + j - 1;
-                n++;
-                while (n >= 3) {
-                    double x2 = rv[n - 2], x1 = rv[n - 3];
-                    double X = fabs(xl - x2), Y = fabs(x2 - x1);
-                    if (X < Y)
-                        break;
-                    if (nc >= ncap) { overflow = 1; break; }
-                    double *c = cyc + 5 * nc;
-                    c[0] = Y;
-                    c[1] = 0.5 * (x1 + x2);
-                    own[nc] = p;
-                    if (n == 3) {
-                        /* Y holds the starting point: half cycle, drop the starting point. */
-                        c[2] = 0.5;
-                        c[3] = (double)ri[0];
-                        c[4] = (double)ri[1];
-                        head_v[nc] = rv[0];
-                        rv[0] = rv[1]; ri[0] = ri[1];
-                        rv[1] = rv[2]; ri[1] = ri[2];
-                        n = 2;
-                    } else {
-                        c[2] = 1.0;
-                        c[3] = (double)ri[n - 3];
-                        c[4] = (double)ri[n - 2];
-                        rv[n - 3] = rv[n - 1];
-                        ri[n - 3] = ri[n - 1];
-                        n -= 2;
-                    }
-                    nc++;
-                }
-                rlen[p] = n;
-                if (overflow) break;
+        nc++;
+    }
+    J->rlen[p] = n;
+    *pnc = nc;
+    return overflow;
+}
+
+/* Sample by sample, all signals at once: each signal sees exactly its sequential algorithm
+ * (a zero slope is a plateau sample, collapsed onto the last; a slope of the other sign than
+ * the last one makes the last point a reversal), so its cycles come out in the reference's
+ * order; the signals interleave in the output, in signal order within a sample. */
+static Py_ssize_t rainflow_rows_plain(rf_job_t *J)
+{
+    const Py_ssize_t m = J->m, P = J->P;
+    double *x_last = J->x_last, *d_last = J->d_last, *dd = J->dd;
+    Py_ssize_t nc = 0;
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const double *row = J->x + j * P;
+        for (Py_ssize_t p = 0; p < P; p++)
+            dd[p] = row[p] - x_last[p];
+        for (Py_ssize_t p = 0; p < P; p++) {
+            double d = dd[p];
+            if (d == 0.0)
+                continue;
+            if (d_last[p] * d < 0.0 && rf_reversal(J, p, x_last[p], j, &nc)) {
+                J->overflow = 1;
+                return nc;
             }
-        }
-        /* A plateau sample (zero slope) changes nothing: it is collapsed onto the last. */
-        for (Py_ssize_t p = 0; p < P; p++) {
-            int move = dd[p] != 0.0;
-            d_last[p] = move ? dd[p] : d_last[p];
-            x_last[p] = move ? row[p] : x_last[p];
+            d_last[p] = d;
+            x_last[p] = row[p];
         }
     }
-    J->overflow = overflow;
     return nc;
 }
 
-/* The loops above built for AVX2 (vectorised slopes and update) and for plain x86-64. */
 #if defined(__x86_64__)
+/* The same with AVX2: four signals per vector for the slopes and the update; the signals
+ * turning at a sample come from a bit mask (64 signals per word), in signal order. The
+ * products and comparisons are those of the plain loop (no FMA). */
 __attribute__((target("avx2")))
-static Py_ssize_t rainflow_rows_avx2(rf_job_t *J) { return rainflow_rows(J); }
+static Py_ssize_t rainflow_rows_avx2(rf_job_t *J)
+{
+    const Py_ssize_t m = J->m, P = J->P, P4 = P - P % 4;
+    double *x_last = J->x_last, *d_last = J->d_last, *xold = J->dd;
+    Py_ssize_t nc = 0;
+    const __m256d zero = _mm256_setzero_pd();
+    for (Py_ssize_t j = 0; j < m; j++) {
+        const double *row = J->x + j * P;
+        for (Py_ssize_t g = 0; g < P; g += 64) {
+            const Py_ssize_t ge = g + 64 < P ? g + 64 : P;
+            const Py_ssize_t ge4 = ge < P4 ? ge : P4;
+            uint64_t mask = 0;
+            Py_ssize_t p = g;
+            for (; p < ge4; p += 4) {
+                __m256d v = _mm256_loadu_pd(row + p);
+                __m256d xl = _mm256_loadu_pd(x_last + p);
+                __m256d dl = _mm256_loadu_pd(d_last + p);
+                __m256d d = _mm256_sub_pd(v, xl);
+                __m256d rev = _mm256_cmp_pd(_mm256_mul_pd(dl, d), zero, _CMP_LT_OQ);
+                __m256d move = _mm256_cmp_pd(d, zero, _CMP_NEQ_UQ);
+                mask |= (uint64_t)_mm256_movemask_pd(rev) << (p - g);
+                _mm256_storeu_pd(xold + p, xl);
+                _mm256_storeu_pd(x_last + p, _mm256_blendv_pd(xl, v, move));
+                _mm256_storeu_pd(d_last + p, _mm256_blendv_pd(dl, d, move));
+            }
+            for (; p < ge; p++) {
+                double d = row[p] - x_last[p];
+                xold[p] = x_last[p];
+                if (d == 0.0)
+                    continue;
+                if (d_last[p] * d < 0.0)
+                    mask |= (uint64_t)1 << (p - g);
+                d_last[p] = d;
+                x_last[p] = row[p];
+            }
+            while (mask) {
+                Py_ssize_t q = g + __builtin_ctzll(mask);
+                mask &= mask - 1;
+                if (rf_reversal(J, q, xold[q], j, &nc)) {
+                    J->overflow = 1;
+                    return nc;
+                }
+            }
+        }
+    }
+    return nc;
+}
 #endif
-static Py_ssize_t rainflow_rows_plain(rf_job_t *J) { return rainflow_rows(J); }
+
+/* 0: the plain builds everywhere (set by _simd(False), for tests of the plain loops). */
+static int simd_allowed = 1;
 
 static int have_avx2(void)
 {
+    if (!simd_allowed) return 0;
 #if defined(__x86_64__)
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2");
@@ -536,7 +587,6 @@ static void stress_rows_plain(stress_job_t *j)
 }
 
 #if defined(__x86_64__)
-#include <immintrin.h>
 /* Three rows at a time, 16 columns per tile: 12 accumulators, 4 influence loads and 3
  * broadcasts per channel. _mm256_fmadd_pd is fma() lane by lane. */
 __attribute__((target("avx2,fma")))
@@ -591,6 +641,7 @@ static void stress_rows_fma(stress_job_t *j)
 
 static int have_fma(void)
 {
+    if (!simd_allowed) return 0;
 #if defined(__x86_64__)
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
@@ -1024,10 +1075,22 @@ static PyObject *block_check(PyObject *self, PyObject *args)
     return PyLong_FromLong(code);
 }
 
+/* _simd(flag) -> previous: allow (1) or forbid (0) the AVX2/FMA builds of the loops. Both
+ * give the same bits; tests use it to run the plain loops on an AVX2 machine. */
+static PyObject *set_simd(PyObject *self, PyObject *args)
+{
+    int flag;
+    if (!PyArg_ParseTuple(args, "p", &flag)) return NULL;
+    int previous = simd_allowed;
+    simd_allowed = flag;
+    return PyBool_FromLong(previous);
+}
+
 static PyMethodDef methods[] = {
     {"rainflow_block", rainflow_block, METH_VARARGS, "Rainflow of P signals, one block."},
     {"provisional_half", provisional_half, METH_VARARGS, "Residue half cycles if ended now."},
     {"stress_equivalent", stress_equivalent, METH_VARARGS, "Fused stress product + equivalent."},
+    {"_simd", set_simd, METH_VARARGS, "Allow or forbid the AVX2/FMA loops (tests)."},
     {"block_check", block_check, METH_VARARGS, "Finite values and time steps of a block."},
     {"cycle_damage", cycle_damage, METH_VARARGS, "Miner damage of rainflow cycles (S-N)."},
     {"miner_accumulate", miner_accumulate, METH_VARARGS, "Miner accounting of one block."},

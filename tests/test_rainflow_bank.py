@@ -164,3 +164,28 @@ def test_underflowed_slope_product_matches_package(backend):
         c, o, finals = streamed(backend, x, [0, cut, 7])
         got = per_signal(c, o, finals, 0)
         np.testing.assert_array_equal(canonical(got), canonical(reference(x[:, 0])))
+
+
+@needs_c
+@pytest.mark.parametrize('P', [1, 5, 32, 70])
+def test_vector_and_plain_kernels_give_the_same_cycles(P):
+    """The AVX2 build of the kernel (four signals per vector, turning signals from a bit mask,
+    64 per word) and the plain loop give the same cycles in the same order, plateaus and
+    signals beyond the vector width included."""
+    from fatigue_node import compiled
+    k = compiled.kernels()
+    rng = np.random.default_rng(P)
+    x = np.round(rng.standard_normal((3000, P)).cumsum(axis=0), 1)     # plateaus
+    out = []
+    for simd in (True, False):
+        previous = k._simd(simd)
+        try:
+            bank = RainflowBank(P, 'compiled')
+            parts = [bank.process(x[a:a + 700]) for a in range(0, 3000, 700)]
+            out.append((np.vstack([c for c, _ in parts]), np.concatenate([o for _, o in parts]),
+                        bank.get_state()))
+        finally:
+            k._simd(previous)
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    assert out[0][2] == out[1][2]

@@ -208,3 +208,21 @@ def test_compiled_stress_reads_strided_rows_and_splits_long_blocks():
     np.testing.assert_array_equal(got, m.equivalent(np.ascontiguousarray(view)))
     parts = np.vstack([m.equivalent(view[a:a + 700]) for a in range(0, 9000, 700)])
     np.testing.assert_array_equal(got, parts)
+
+
+@pytest.mark.parametrize('method', ['signed_von_mises', 'max_abs_principal'])
+def test_fma_and_plain_stress_builds_give_the_same_bits(method):
+    """The AVX2+FMA build (three rows, 16 columns per tile) and the plain loop (libm fma())
+    compute the same fma chains: the same bits, including rows left over by the tiling."""
+    from fatigue_node import compiled
+    k = compiled.kernels()
+    if k is None:
+        pytest.skip('C kernels not built')
+    m = stress_model_from_params({}, {})
+    f = np.random.default_rng(9).standard_normal((1001, len(m.force_channels))) * 400.0
+    previous = k._simd(False)
+    try:
+        plain = m.equivalent(f, method)
+    finally:
+        k._simd(previous)
+    np.testing.assert_array_equal(m.equivalent(f, method), plain)
