@@ -48,7 +48,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from .errors import InputFileError, ParameterError
-from .mcap_read import iter_raw_messages
+from .mcap_read import iter_aligned_messages, iter_raw_messages
 from .params import _SAFE_LOADER, Param, ParamSchema
 
 __all__ = [
@@ -735,7 +735,7 @@ def _open_reader(mcap_path: Path, f):
 
 
 def read_bag(path, topics: Optional[Sequence[str]] = None,
-             decode: bool = False) -> Iterator[BagMessage]:
+             decode: bool = False, aligned: bool = False) -> Iterator[BagMessage]:
     """Iterate the messages of a bag in log-time order.
 
     Parameters
@@ -747,6 +747,10 @@ def read_bag(path, topics: Optional[Sequence[str]] = None,
     decode : bool
         False: ``data`` is the raw CDR bytes; True: a message decoded by ``mcap_ros2`` from the
         bag's own schema (attribute access like an rclpy message).
+    aligned : bool
+        With ``decode=False``: ``data`` is a new writable ``uint8`` array per message, placed so
+        that the CDR float64 arrays in it are 8-byte aligned
+        (:func:`msg_tools.mcap_read.iter_aligned_messages`), instead of ``bytes``.
 
     Raw reading goes through :func:`msg_tools.mcap_read.iter_raw_messages` (same messages and
     order as the ``mcap`` library, which it falls back to for compressed or unusual files).
@@ -769,7 +773,8 @@ def read_bag(path, topics: Optional[Sequence[str]] = None,
                                                                   log_time_order=True):
                 yield channel.topic, int(message.log_time), bytes(message.data)
 
-        for topic, log_time_ns, data in iter_raw_messages(f, selected, fallback=library):
+        raw = iter_aligned_messages if aligned else iter_raw_messages
+        for topic, log_time_ns, data in raw(f, selected, fallback=library):
             yield BagMessage(topic, log_time_ns, data)
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import array
 import math
 from dataclasses import dataclass
-from typing import Iterable, Optional, Sequence
+from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 
@@ -219,7 +219,9 @@ def to_block(samples, channels: Sequence[str], dt: Optional[float] = None):
 
 
 def from_block(msg, expected_channels: Optional[Sequence[str]] = None,
-               dt: Optional[float] = None) -> Block:
+               dt: Optional[float] = None, *, copy: bool = True,
+               quick_check: Optional[Callable[[np.ndarray, Optional[float]], bool]] = None
+               ) -> Block:
     """Unpack and validate a signal block.
 
     Parameters
@@ -229,6 +231,15 @@ def from_block(msg, expected_channels: Optional[Sequence[str]] = None,
         The channel names the consumer requires, in order (``'t'`` first).
     dt : float, optional
         The stream's time step [s].
+    copy : bool
+        True: the samples are copied out of ``msg.data``. False: the caller hands ``msg.data``
+        over (nothing else may use its buffer afterwards); when it is already an aligned,
+        writable, native float64 array it becomes the block's samples without a copy.
+    quick_check : callable, optional
+        ``quick_check(samples, dt) -> bool``: a faster test of the same rules (finite values,
+        uniform time step within ``DT_RELATIVE_TOLERANCE``); True accepts the block, False
+        runs the full validation, which raises the usual :class:`BlockError` (so a quick check
+        may only say True for a block the full validation accepts).
 
     Returns
     -------
@@ -265,8 +276,12 @@ def from_block(msg, expected_channels: Optional[Sequence[str]] = None,
         flat = np.asarray(data, dtype=np.float64)
     if flat.size != n * c:
         raise BlockError('data', f'{n} x {c} = {n * c} values (dim sizes)', f'{flat.size} values')
-    samples = flat.reshape(n, c).copy()
-    _validate_samples(samples, channels, dt, '')
+    samples = flat.reshape(n, c)
+    if copy or not (samples.flags.aligned and samples.flags.writeable
+                    and samples.dtype.isnative):
+        samples = samples.copy()
+    if quick_check is None or not quick_check(samples, dt):
+        _validate_samples(samples, channels, dt, '')
     return Block(channels, samples)
 
 

@@ -56,6 +56,24 @@ def decode_float64_multi_array(raw: bytes) -> DecodedArray:
     buf = memoryview(raw)
     if len(buf) < 8:
         raise BlockError('cdr', 'at least 8 bytes', f'{len(buf)} bytes')
+    # A stream's messages share their header (everything before the doubles): when these
+    # bytes equal the last decoded message's, so does everything parsed from them.
+    last = _last_header
+    if last is not None:
+        prefix, dims, data_offset, count, start, dtype = last
+        if start + 8 * count <= len(buf) and buf[:start] == prefix:
+            return DecodedArray(
+                DecodedLayout([DecodedDim(*d) for d in dims], data_offset),
+                np.frombuffer(buf, dtype=dtype, count=count, offset=start))
+    return _decode(buf)
+
+
+#: ``(header bytes, dims, data_offset, count, data start, dtype)`` of the last message decoded.
+_last_header = None
+
+
+def _decode(buf: memoryview) -> DecodedArray:
+    global _last_header
     kind = bytes(buf[0:2])
     if kind == b'\x00\x01':
         end = '<'
@@ -96,4 +114,6 @@ def decode_float64_multi_array(raw: bytes) -> DecodedArray:
         data = np.frombuffer(buf, dtype=end + 'f8', count=count, offset=start)
     except struct.error:
         raise BlockError('cdr', 'a complete Float64MultiArray', 'truncated bytes') from None
+    _last_header = (bytes(buf[:start]), tuple((d.label, d.size, d.stride) for d in dims),
+                    data_offset, count, start, end + 'f8')
     return DecodedArray(DecodedLayout(dims, data_offset), data)

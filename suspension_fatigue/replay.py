@@ -11,7 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterator, Optional, Sequence
 
-from msg_tools.blocks import Block, from_block
+import numpy as np
+
+from fatigue_node import compiled
+from msg_tools.blocks import DT_RELATIVE_TOLERANCE, Block, from_block
 from msg_tools.cdr import decode_float64_multi_array
 from msg_tools.errors import InputFileError
 
@@ -46,13 +49,37 @@ def _storage_file(bag) -> Path:
     return bag
 
 
+def _quick_check(samples: np.ndarray, dt: Optional[float]) -> bool:
+    """:func:`msg_tools.blocks.from_block`'s validation rules in one compiled pass, when the
+    kernels are built: True when every value is finite and every time step is within
+    ``DT_RELATIVE_TOLERANCE`` of ``dt`` (of the first step when ``dt`` is None, which must be
+    positive). False sends the block to the full check, which names what is wrong."""
+    kern = compiled.kernels()
+    n = samples.shape[0]
+    if kern is None or n == 0 or not samples.flags.c_contiguous:
+        return False
+    if n == 1:
+        return kern.block_check(samples, 1, samples.shape[1], 0.0, 0.0) == 0
+    ref = float(samples[1, 0] - samples[0, 0]) if dt is None else float(dt)
+    if not ref > 0:
+        return False
+    return kern.block_check(samples, n, samples.shape[1], ref,
+                            DT_RELATIVE_TOLERANCE * ref) == 0
+
+
 def bag_blocks(bag, topic: str, expected_channels=None) -> Iterator[Block]:
-    """The blocks recorded on ``topic`` in recorded order."""
+    """The blocks recorded on ``topic`` in recorded order.
+
+    Each message is read into its own aligned buffer (``read_bag(..., aligned=True)``), so the
+    decoded samples become the block's without a copy, and are checked in one compiled pass
+    (:func:`_quick_check`; the usual numpy validation and its errors when that fails).
+    """
     from msg_tools.bag import read_bag
     found = False
-    for msg in read_bag(_storage_file(bag), topics=[topic]):
+    for msg in read_bag(_storage_file(bag), topics=[topic], aligned=True):
         found = True
-        yield from_block(decode_float64_multi_array(msg.data), expected_channels)
+        yield from_block(decode_float64_multi_array(msg.data), expected_channels,
+                         copy=False, quick_check=_quick_check)
     if not found:
         raise InputFileError(bag, f'no messages on {topic}')
 
