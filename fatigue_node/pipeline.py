@@ -305,7 +305,7 @@ class FatigueStage:
         # finite (n, P): checked above. Closed damage, then the provisional ('half') damage.
         closed, prov = self.miner._process_checked_provisional(stress)
         if self.welch is not None:
-            self.welch.process(stress)
+            self.welch.process(stress, borrow=True)     # the stress is never changed
         self.last_provisional = prov
         self._last_stress = (forces_block, stress)
         self._last_stress_block = None

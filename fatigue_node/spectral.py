@@ -78,7 +78,7 @@ class StreamingWelch:
     With a power-of-two ``nperseg`` and the native module built (:func:`native_welch`), the
     whole computation runs on the estimator's own native thread instead
     (``fatigue_node/_welch.c``): :meth:`process` copies the block and queues it (one C call,
-    no GIL hand-over); the thread removes the means, windows, transforms (its own radix-2
+    no GIL hand-over); the thread removes the means, windows, transforms (its own radix-4
     real FFT, within ~1e-15 of ``np.fft.rfft`` relative to the spectrum's maximum) and sums
     the periodograms call by call, as the eager computation; the static-mean sum is numpy's
     ``x.sum(axis=0)`` per call. The getters join the queued blocks. The thread is joined when
@@ -131,14 +131,19 @@ class StreamingWelch:
         """Frequencies [Hz], shape (nperseg // 2 + 1,)."""
         return np.fft.rfftfreq(self.nperseg, 1.0 / self.fs)
 
-    def process(self, x) -> None:
-        """Add samples ``x`` of shape (n, P)."""
+    def process(self, x, borrow: bool = False) -> None:
+        """Add samples ``x`` of shape (n, P).
+
+        ``borrow``: the caller will not change ``x`` afterwards, so the native worker may read
+        it later instead of a copy made now (a C-contiguous float64 array).
+        """
         x = np.asarray(x, dtype=float).reshape(-1, self.P)
         m = x.shape[0]
         self.n += m
         if self._native is not None:
             if x.flags.c_contiguous:
-                self._native.push(x)       # the worker sums it as x.sum(axis=0) would
+                # the worker sums it as x.sum(axis=0) would
+                self._native.push(x, None, bool(borrow))
             else:                          # (numpy's order depends on the layout)
                 self._native.push(np.ascontiguousarray(x), x.sum(axis=0))
             if m:

@@ -268,3 +268,25 @@ def test_stress_workers_are_joined_when_stages_die():
     del stage
     gc.collect()
     assert threads() == before
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_prepared_one_ahead_any_split_equals_plain(seed):
+    """Blocks of 1, 2, 3 ... samples (the first-samples rule of the rainflow counter included),
+    prepared one ahead: the rows and the final summary of plain processing, bit for bit."""
+    sm, _ = model()
+    F = forces(900, seed=10 + seed)
+    rng = np.random.default_rng(seed)
+    cuts = sorted(set([1, 2, 3] + rng.integers(4, 900, 25).tolist()))
+    plain = FatigueStage({'spectral_nperseg': 64}, sm)
+    want = np.vstack([plain.process(b).samples for b in blocks(F, cuts)])
+    stage = FatigueStage({'spectral_nperseg': 64}, sm)
+    got, pending = [], None
+    for b in blocks(F, cuts):
+        nxt = (b, stage.prepare(b))
+        if pending is not None:
+            got.append(stage.process(*pending).samples)
+        pending = nxt
+    got.append(stage.process(*pending).samples)
+    np.testing.assert_array_equal(np.vstack(got), want)
+    assert json.dumps(stage.finish(), sort_keys=True) == json.dumps(plain.finish(), sort_keys=True)

@@ -218,3 +218,26 @@ def test_numpy_path_when_native_switched_off(monkeypatch):
     np.testing.assert_allclose(w.psd(), G, rtol=1e-10)
     other = pickle.loads(pickle.dumps(w))
     np.testing.assert_array_equal(other.psd(), w.psd())
+
+
+@native
+@pytest.mark.parametrize('nperseg', [8, 16, 64, 1024, 4096, 65536])
+def test_native_radix4_fft_matches_numpy_rfft_and_lanes_agree(nperseg):
+    """The radix-4 FFT (both parities of log2(nperseg/2)) vs np.fft.rfft to 1e-13 of the
+    maximum; the same channel gives the same bits in every lane (lane-wise IEEE arithmetic)."""
+    P = 6
+    rng = np.random.default_rng(nperseg + 1)
+    col = rng.standard_normal(nperseg) * 1e3 + 10.0
+    x = np.repeat(col[:, None], P, axis=1)
+    x[:, 5] = rng.standard_normal(nperseg)
+    w = StreamingWelch(P, 1.0, nperseg)
+    w.process(x)
+    got = w.psd()
+    for p in range(1, 5):                                  # lanes 1..3 and the second vector
+        np.testing.assert_array_equal(got[:, p], got[:, 0])
+    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(nperseg) / nperseg)
+    X = np.fft.rfft((x - x.mean(axis=0)) * win[:, None], axis=0)
+    ref = np.abs(X) ** 2 / np.sum(win ** 2)
+    ref[1:-1] *= 2
+    err = np.abs(got - ref).max(axis=0) / ref.max(axis=0)
+    assert err.max() < 1e-13
