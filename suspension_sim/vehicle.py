@@ -443,6 +443,15 @@ def build_full_car_with_component(vehicle_params: Dict, component_mass: float,
 
 
 # -- streaming stage ---------------------------------------------------------------------------
+def _same_columns(a, b) -> bool:
+    """Are two input selections (slice, index array or None; lti._columns) the same?"""
+    if a is None or b is None:
+        return a is b
+    if isinstance(a, slice) and isinstance(b, slice):
+        return (a.start, a.stop, a.step) == (b.start, b.stop, b.step)
+    return not isinstance(a, slice) and not isinstance(b, slice) and np.array_equal(a, b)
+
+
 class VehicleStage:
     """Road profile blocks in, body motion (and state) blocks out, exactly (FOH) and streaming.
 
@@ -478,20 +487,46 @@ class VehicleStage:
         self.dt = dt
         self.model = build_vehicle_model(self.params)
         self._inputs = list(self.model.input_names)
-        self._sim = FOHSimulator(self.model, dt)
-        self._body_idx = [self.model.output_index(name) for name, _ in BODY_OUTPUTS]
+        # The simulator computes the body outputs only (the model's other outputs are not
+        # published): each output is the same sum over the modes and inputs as in the full
+        # model, so the same numbers, for fewer columns.
+        self._sim = FOHSimulator(self.model.select_outputs([n for n, _ in BODY_OUTPUTS]), dt)
         self.state_channels = ('t',) + tuple(self.model.state_names)
+        md = self._sim.modal
+        # process() skips the states when that leaves every output's sum unchanged: the
+        # outputs then take the same input terms with or without the states.
+        self._outputs_alone_exact = md is not None and _same_columns(md.out_cols, md.xy_cols)
+        self._input_columns = None
+
+    def _columns_of(self, block) -> list:
+        if self._input_columns is None or self._input_columns[0] != block.channels:
+            from msg_tools.errors import BlockError
+            missing = [c for c in self._inputs if c not in block.channels]
+            if missing:
+                raise BlockError('channels', f'a channel named {missing[0]!r}',
+                                 ','.join(block.channels))
+            self._input_columns = (block.channels,
+                                   [block.channels.index(c) for c in self._inputs])
+        return self._input_columns[1]
 
     def process(self, block):
         """Body motion block for a road block (same time base)."""
-        return self.process_with_state(block)[0]
+        from msg_tools.blocks import Block
+        if not self._outputs_alone_exact:
+            return self.process_with_state(block)[0]
+        samples = block.samples
+        out = np.empty((samples.shape[0], len(self.output_channels)))
+        out[:, 0] = samples[:, 0]
+        # inputs read in place from the road block, outputs written into the body block
+        self._sim.step_block(samples, columns=self._columns_of(block), out=out[:, 1:])
+        return Block(self.output_channels, out)
 
     def process_with_state(self, block):
         """``(body_motion_block, state_block)`` for a road block."""
         from msg_tools.blocks import Block
         U = block.columns(self._inputs)
         Y, X = self._sim.step_block(U, return_states=True)
-        body = Block.from_columns(block.t, Y[:, self._body_idx], self.output_channels)
+        body = Block.from_columns(block.t, Y, self.output_channels)
         state = Block.from_columns(block.t, X, self.state_channels)
         return body, state
 

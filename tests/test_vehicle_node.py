@@ -52,6 +52,20 @@ def test_stage_matches_lsim_and_is_split_invariant():
                                atol=1e-12 * np.abs(body.samples).max())
 
 
+@pytest.mark.parametrize('model', ['quarter_car', 'half_car', 'full_car'])
+def test_body_motion_alone_equals_body_motion_with_states(model):
+    """process() (body outputs only, inputs read in place) gives the body motion of
+    process_with_state() (the node's call) bit for bit, block after block: a replay from the
+    road then reproduces the live run's body motion exactly."""
+    road = _road_block(0, 1500)
+    a, b = VehicleStage({'model': model}, DT), VehicleStage({'model': model}, DT)
+    for lo, hi in ((0, 1), (1, 700), (700, 1500)):
+        part = Block(road.channels, road.samples[lo:hi])
+        np.testing.assert_array_equal(a.process(part).samples,
+                                      b.process_with_state(part)[0].samples)
+    assert a.get_state() == b.get_state()
+
+
 @pytest.mark.parametrize('model,zero', [('quarter_car', ('pitch', 'roll')),
                                         ('half_car', ('roll',))])
 def test_reduced_models_fill_missing_dofs_with_zero(model, zero):
