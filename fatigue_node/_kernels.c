@@ -174,6 +174,32 @@ static Py_ssize_t rainflow_rows_plain(rf_job_t *J)
     return nc;
 }
 
+/* One signal after the other (faster when there are fewer signals than a vector holds):
+ * each signal's cycles in the same order as above, the signals one after the other. */
+static Py_ssize_t rainflow_rows_by_signal(rf_job_t *J)
+{
+    const Py_ssize_t m = J->m, P = J->P;
+    Py_ssize_t nc = 0;
+    for (Py_ssize_t p = 0; p < P; p++) {
+        double xl = J->x_last[p], dl = J->d_last[p];
+        for (Py_ssize_t j = 0; j < m; j++) {
+            double v = J->x[j * P + p];
+            double d = v - xl;
+            if (d == 0.0)
+                continue;
+            if (dl * d < 0.0 && rf_reversal(J, p, xl, j, &nc)) {
+                J->overflow = 1;
+                return nc;
+            }
+            dl = d;
+            xl = v;
+        }
+        J->x_last[p] = xl;
+        J->d_last[p] = dl;
+    }
+    return nc;
+}
+
 #if defined(__x86_64__)
 /* The same with AVX2: four signals per vector for the slopes and the update; the signals
  * turning at a sample come from a bit mask (64 signals per word), in signal order. The
@@ -284,9 +310,10 @@ static PyObject *rainflow_block(PyObject *self, PyObject *args)
                    ncap, dd, 0};
     Py_BEGIN_ALLOW_THREADS
 #if defined(__x86_64__)
-    nc = have_avx2() ? rainflow_rows_avx2(&rs) : rainflow_rows_plain(&rs);
+    nc = P < 4 ? rainflow_rows_by_signal(&rs)
+        : have_avx2() ? rainflow_rows_avx2(&rs) : rainflow_rows_plain(&rs);
 #else
-    nc = rainflow_rows_plain(&rs);
+    nc = P < 4 ? rainflow_rows_by_signal(&rs) : rainflow_rows_plain(&rs);
 #endif
     overflow = rs.overflow;
     Py_END_ALLOW_THREADS
