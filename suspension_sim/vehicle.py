@@ -512,7 +512,11 @@ class VehicleStage:
     def process(self, block):
         """Body motion block for a road block (same time base)."""
         from msg_tools.blocks import Block
-        if not self._outputs_alone_exact:
+
+        from .lti import _compiled_block
+        # Only the compiled step sums each output in a fixed order with or without the states
+        # (the numpy paths' matrix products may group differently).
+        if not self._outputs_alone_exact or _compiled_block() is None:
             return self.process_with_state(block)[0]
         samples = block.samples
         out = np.empty((samples.shape[0], len(self.output_channels)))
