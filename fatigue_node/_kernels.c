@@ -705,6 +705,36 @@ static int n_cpus(void)
     return n;
 }
 
+/* Parse (f, n, F, ld, HC, P, method[, threads], out) into a job over all n rows, holding the
+ * three buffers in b (released by the caller); threads NULL: no threads argument. */
+static int stress_job_args(PyObject *args, const char *what, int *threads, stress_job_t *job,
+                           buf_t b[3])
+{
+    PyObject *of, *oh, *oout;
+    Py_ssize_t n, F, ld, P;
+    int method, ok;
+    if (threads)
+        ok = PyArg_ParseTuple(args, "OnnnOniiO", &of, &n, &F, &ld, &oh, &P, &method, threads,
+                              &oout);
+    else
+        ok = PyArg_ParseTuple(args, "OnnnOniO", &of, &n, &F, &ld, &oh, &P, &method, &oout);
+    if (!ok) return -1;
+    if (n < 0 || F < 1 || ld < F || P < 1 || method < 0 || method > 1) {
+        PyErr_Format(PyExc_ValueError, "%s: bad size, stride or method", what);
+        return -1;
+    }
+    memset(b, 0, 3 * sizeof(buf_t));
+    if (get_buf(of, &b[0], 'd', 0, n ? (n - 1) * ld + F : 0, "forces") ||
+        get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
+        get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
+        release(b, 3);
+        return -1;
+    }
+    *job = (stress_job_t){b[0].view.buf, ld, F, P, b[1].view.buf, method, b[2].view.buf, 0, n,
+                          0};
+    return 0;
+}
+
 /* stress_equivalent(f, n, F, ld, HC, P, method, threads, out): forces row i at f[i ld ..
  * i ld + F) [N] (ld >= F: e.g. the force columns of a block with a time column, f passed from
  * its first force column), HC (F, 3P) [Pa/N], method 0 signed von Mises, 1 absolute-maximum
@@ -712,27 +742,11 @@ static int n_cpus(void)
  * thread when the block is long and the machine has 2+ CPUs (the same bits either way). */
 static PyObject *stress_equivalent(PyObject *self, PyObject *args)
 {
-    PyObject *of, *oh, *oout;
-    Py_ssize_t n, F, ld, P;
-    int method, threads;
-    if (!PyArg_ParseTuple(args, "OnnnOniiO", &of, &n, &F, &ld, &oh, &P, &method, &threads,
-                          &oout))
-        return NULL;
-    if (n < 0 || F < 1 || ld < F || P < 1 || method < 0 || method > 1) {
-        PyErr_SetString(PyExc_ValueError, "stress_equivalent: bad size, stride or method");
-        return NULL;
-    }
     buf_t b[3];
-    memset(b, 0, sizeof b);
-    if (get_buf(of, &b[0], 'd', 0, n ? (n - 1) * ld + F : 0, "forces") ||
-        get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
-        get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
-        release(b, 3);
-        return NULL;
-    }
     stress_job_t job[2];
-    job[0] = (stress_job_t){b[0].view.buf, ld, F, P, b[1].view.buf, method, b[2].view.buf,
-                            0, n, 0};
+    int threads = 1;
+    if (stress_job_args(args, "stress_equivalent", &threads, &job[0], b)) return NULL;
+    const Py_ssize_t n = job[0].i1;
     int fail;
     Py_BEGIN_ALLOW_THREADS
     pthread_t th;
@@ -842,28 +856,13 @@ static void StressWorker_dealloc(StressWorkerObject *w)
 
 static PyObject *StressWorker_submit(StressWorkerObject *w, PyObject *args)
 {
-    PyObject *of, *oh, *oout;
-    Py_ssize_t n, F, ld, P;
-    int method;
-    if (!PyArg_ParseTuple(args, "OnnnOniO", &of, &n, &F, &ld, &oh, &P, &method, &oout))
-        return NULL;
-    if (n < 0 || F < 1 || ld < F || P < 1 || method < 0 || method > 1) {
-        PyErr_SetString(PyExc_ValueError, "StressWorker.submit: bad size, stride or method");
-        return NULL;
-    }
     if (w->busy) {
         PyErr_SetString(PyExc_RuntimeError, "StressWorker.submit: a job is running (wait first)");
         return NULL;
     }
     buf_t b[3];
-    memset(b, 0, sizeof b);
-    if (get_buf(of, &b[0], 'd', 0, n ? (n - 1) * ld + F : 0, "forces") ||
-        get_buf(oh, &b[1], 'd', 0, F * 3 * P, "influence") ||
-        get_buf(oout, &b[2], 'd', 1, n * P, "out")) {
-        release(b, 3);
-        return NULL;
-    }
-    stress_job_t job = {b[0].view.buf, ld, F, P, b[1].view.buf, method, b[2].view.buf, 0, n, 0};
+    stress_job_t job;
+    if (stress_job_args(args, "StressWorker.submit", NULL, &job, b)) return NULL;
     if (!w->started || w->pid != getpid()) {
         int fail;
         Py_BEGIN_ALLOW_THREADS
