@@ -206,8 +206,8 @@ class FatigueStage:
             self._check_values_and_steps(block)
         method, component = self.params['equivalent_stress'], self.params['stress_component']
         model = self.stress_model
-        call = model._kernel_call(block.values, method) if isinstance(model, StressModel) \
-            else None
+        call = model._kernel_call(block.values, method, rows=(s, 1)) \
+            if isinstance(model, StressModel) else None
         if call is None:
             if isinstance(model, StressModel):
                 # The forces were checked just above (finite, F channels): no re-check.
@@ -321,8 +321,9 @@ class FatigueStage:
         return self._last_stress_block
 
     def _life_h(self, damage: np.ndarray) -> np.ndarray:
-        with np.errstate(divide='ignore'):
-            return np.where(damage > 0, self.duration_s / 3600.0 / damage, np.inf)
+        # (T / 3600) / D where D > 0, inf elsewhere (no division by zero done)
+        out = np.full(damage.shape, np.inf)
+        return np.divide(self.duration_s / 3600.0, damage, out=out, where=damage > 0)
 
     def _row(self, t: float, closed, prov) -> Block:
         row = np.empty(1 + 3 * len(self.probe_names))

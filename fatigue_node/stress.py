@@ -313,15 +313,25 @@ class StressModel:
         np.copyto(comp, c.reshape(f.shape[0], 3, P).transpose(1, 0, 2))
         return _equivalent_kernel(comp[0], comp[1], comp[2], method)
 
-    def _kernel_call(self, f: np.ndarray, method: str):
+    def _kernel_call(self, f: np.ndarray, method: str, rows=None):
         """``(kernels, args)`` for the C kernel on checked forces ``f (n, F)``:
         ``args = (forces, n, F, ld, HC, P, method_code, out)`` with ``out`` a fresh (n, P)
         array; None when numpy does it (no build, or the ``'component'`` method). Rows are
-        read in place when only the row stride differs (the force columns of a block)."""
+        read in place when only the row stride differs (the force columns of a block);
+        ``rows = (samples, first)``: ``f`` is ``samples[:, first:first + F]`` of a C-contiguous
+        float64 ``samples`` (a block's), said by the caller."""
         kernels = compiled.kernels()
         if kernels is None or method not in _METHOD_CODE:
             return None
         F = f.shape[1]
+        if rows is not None:
+            samples, first = rows
+            if samples.flags.c_contiguous and samples.dtype == np.float64 and \
+                    samples.ndim == 2 and samples.shape[1] >= first + F:
+                out = np.empty((f.shape[0], self.n_probes))
+                src = samples.reshape(-1)[first:] if first else samples
+                return kernels, (src, f.shape[0], F, samples.shape[1], self._HC, self.n_probes,
+                                 _METHOD_CODE[method], out)
         if not (f.dtype == np.float64 and f.strides[1] == 8 and f.strides[0] % 8 == 0
                 and f.strides[0] >= 8 * F and f.base is not None
                 and f.base.flags.c_contiguous and f.base.dtype == np.float64
