@@ -26,8 +26,6 @@ University of Warwick; Welch, P. D. (1967), IEEE Trans. Audio Electroacoust. 15(
 """
 from __future__ import annotations
 
-import functools
-import importlib
 import math
 from typing import Optional
 
@@ -46,20 +44,12 @@ __all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_d
 _STATE_KIND = 'fatigue_node.spectral.StreamingWelch'
 
 
-@functools.lru_cache(maxsize=1)
-def _import_native():
-    try:
-        return importlib.import_module('fatigue_node._welch')
-    except ImportError:
-        return None
-
-
 def native_welch():
     """The native Welch worker module (``fatigue_node/_welch.c``), or None when it was not built.
 
     Asked when an estimator is created (a test switches it off with monkeypatch).
     """
-    return _import_native()
+    return compiled.welch()
 
 
 class StreamingWelch:

@@ -316,36 +316,26 @@ class StressModel:
     def _kernel_call(self, f: np.ndarray, method: str, rows=None):
         """``(kernels, args)`` for the C kernel on checked forces ``f (n, F)``:
         ``args = (forces, n, F, ld, HC, P, method_code, out)`` with ``out`` a fresh (n, P)
-        array; None when numpy does it (no build, or the ``'component'`` method). Rows are
-        read in place when only the row stride differs (the force columns of a block);
-        ``rows = (samples, first)``: ``f`` is ``samples[:, first:first + F]`` of a C-contiguous
-        float64 ``samples`` (a block's), said by the caller."""
+        array; None when numpy does it (no build, or the ``'component'`` method).
+
+        ``rows = (samples, first)`` says that ``f`` is ``samples[:, first:first + F]`` of a
+        C-contiguous float64 ``samples`` (a block's): the kernel then reads the rows in place
+        (row stride ``samples.shape[1]``); otherwise ``f`` is made contiguous.
+        """
         kernels = compiled.kernels()
         if kernels is None or method not in _METHOD_CODE:
             return None
-        F = f.shape[1]
+        n, F = f.shape
+        out = np.empty((n, self.n_probes))
         if rows is not None:
             samples, first = rows
             if samples.flags.c_contiguous and samples.dtype == np.float64 and \
                     samples.ndim == 2 and samples.shape[1] >= first + F:
-                out = np.empty((f.shape[0], self.n_probes))
                 src = samples.reshape(-1)[first:] if first else samples
-                return kernels, (src, f.shape[0], F, samples.shape[1], self._HC, self.n_probes,
+                return kernels, (src, n, F, samples.shape[1], self._HC, self.n_probes,
                                  _METHOD_CODE[method], out)
-        if not (f.dtype == np.float64 and f.strides[1] == 8 and f.strides[0] % 8 == 0
-                and f.strides[0] >= 8 * F and f.base is not None
-                and f.base.flags.c_contiguous and f.base.dtype == np.float64
-                and f.base.ndim == 2 and f.base.strides[0] == f.strides[0]):
-            f = np.ascontiguousarray(f, dtype=float)
-            base, offset, ld = f, 0, F
-        else:
-            base, ld = f.base, f.strides[0] // 8
-            offset = (f.__array_interface__['data'][0]
-                      - base.__array_interface__['data'][0]) // 8
-        src = base.reshape(-1)[offset:] if offset else base
-        out = np.empty((f.shape[0], self.n_probes))
-        return kernels, (src, f.shape[0], F, ld, self._HC, self.n_probes, _METHOD_CODE[method],
-                         out)
+        f = np.ascontiguousarray(f, dtype=float)
+        return kernels, (f, n, F, F, self._HC, self.n_probes, _METHOD_CODE[method], out)
 
     def select_probes(self, keep) -> 'StressModel':
         """A model with only the probes where ``keep`` (bool mask or names) is true."""

@@ -247,14 +247,19 @@ def _groups(chunks) -> List[List[Tuple[int, int, int, int]]]:
     return groups
 
 
+def _fileno(f: IO[bytes]) -> Optional[int]:
+    """``f``'s file descriptor, or None for a file object without one (e.g. ``BytesIO``)."""
+    try:
+        return f.fileno()
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
 def _reader_at(f: IO[bytes]) -> Callable[[int, int], bytes]:
     """``read_at(offset, length) -> bytes`` on ``f``: ``os.pread`` on a real file, else
     seek + read; a short read is :class:`_Unsupported`."""
     pread = getattr(os, 'pread', None)
-    try:
-        fd = f.fileno()
-    except (AttributeError, OSError, ValueError):
-        fd = None
+    fd = _fileno(f)
     if pread is not None and fd is not None:
         def read_at(offset: int, length: int) -> bytes:
             data = pread(fd, length, offset)
@@ -364,10 +369,7 @@ def _readv_at(f: IO[bytes]) -> Callable[[int, list], int]:
     """``readv_at(offset, buffers) -> bytes read``: fills the writable buffers in turn from
     ``offset`` (``os.preadv`` on a real file, else seek + readinto)."""
     preadv = getattr(os, 'preadv', None)
-    try:
-        fd = f.fileno()
-    except (AttributeError, OSError, ValueError):
-        fd = None
+    fd = _fileno(f)
     if preadv is not None and fd is not None:
         def readv_at(offset: int, buffers: list) -> int:
             return preadv(fd, buffers, offset)

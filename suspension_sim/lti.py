@@ -216,6 +216,16 @@ class FOHSimulator:
         return self.modal is not None
 
     @property
+    def outputs_alone_exact(self) -> bool:
+        """Does ``step_block(u)`` give the outputs of ``step_block(u, return_states=True)``
+        bit for bit? On the compiled step when both take the same input terms: each output is
+        then the same sum in the same order (the numpy paths' matrix products may group the
+        sums differently)."""
+        md = self.modal
+        return md is not None and _compiled_block() is not None and \
+            _same_columns(md.out_cols, md.xy_cols)
+
+    @property
     def x(self) -> Optional[np.ndarray]:
         """The state vector at the last processed sample (n,), or None before the first."""
         if self._x is None and self._xi_last is not None:
@@ -529,38 +539,32 @@ _B01 = np.array([0.0, 1.0])
 
 
 @functools.lru_cache(maxsize=1)
+def _lti_kernels():
+    """The C extension ``suspension_sim._lti_kernels`` (built by the install when a C compiler
+    is present), or None. Imported once: its functions are asked for per block."""
+    try:
+        from . import _lti_kernels as module
+    except ImportError:
+        return None
+    return module
+
+
 def _compiled_block():
-    """``suspension_sim._lti_kernels.modal_block`` (the whole modal block step in C), or
-    None: :meth:`FOHSimulator._step_modal` then runs (``modal_recursion`` or numpy).
-    Looked up once (asked per block)."""
-    try:
-        from . import _lti_kernels
-    except ImportError:
-        return None
-    return getattr(_lti_kernels, 'modal_block', None)
+    """``modal_block`` (the whole modal block step in C), or None:
+    :meth:`FOHSimulator._step_modal` then runs (``modal_recursion`` or numpy)."""
+    return getattr(_lti_kernels(), 'modal_block', None)
 
 
-@functools.lru_cache(maxsize=1)
 def _compiled_block_check():
-    """``suspension_sim._lti_kernels.block_check`` (finite columns and a uniform time step
-    in one pass, for the stages' common path), or None."""
-    try:
-        from . import _lti_kernels
-    except ImportError:
-        return None
-    return getattr(_lti_kernels, 'block_check', None)
+    """``block_check`` (finite columns and a uniform time step in one pass, for the stages'
+    common path), or None."""
+    return getattr(_lti_kernels(), 'block_check', None)
 
 
-@functools.lru_cache(maxsize=1)
 def _compiled_recursion():
-    """``suspension_sim._lti_kernels.modal_recursion`` (built by the install when a C compiler
-    is present), or None: the scan / lfilter paths then do the same recurrence in numpy.
-    Looked up once (asked per block)."""
-    try:
-        from . import _lti_kernels
-    except ImportError:
-        return None
-    return _lti_kernels.modal_recursion
+    """``modal_recursion``, or None: the scan / lfilter paths then do the same recurrence in
+    numpy."""
+    return getattr(_lti_kernels(), 'modal_recursion', None)
 
 
 def _power_table(log_lam: np.ndarray, size: int) -> np.ndarray:
@@ -622,6 +626,15 @@ SCAN_MIN_SEGMENT = 256
 SCAN_SEGMENT = 1024
 #: Longest block whose work arrays a simulator keeps for the next block.
 SCRATCH_MAX_ROWS = 65536
+
+
+def _same_columns(a, b) -> bool:
+    """Are two input selections of :func:`_columns` (slice, index array or None) the same?"""
+    if a is None or b is None:
+        return a is b
+    if isinstance(a, slice) and isinstance(b, slice):
+        return (a.start, a.stop, a.step) == (b.start, b.stop, b.step)
+    return not isinstance(a, slice) and not isinstance(b, slice) and np.array_equal(a, b)
 
 
 def _columns(mask):

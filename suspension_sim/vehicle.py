@@ -443,15 +443,6 @@ def build_full_car_with_component(vehicle_params: Dict, component_mass: float,
 
 
 # -- streaming stage ---------------------------------------------------------------------------
-def _same_columns(a, b) -> bool:
-    """Are two input selections (slice, index array or None; lti._columns) the same?"""
-    if a is None or b is None:
-        return a is b
-    if isinstance(a, slice) and isinstance(b, slice):
-        return (a.start, a.stop, a.step) == (b.start, b.stop, b.step)
-    return not isinstance(a, slice) and not isinstance(b, slice) and np.array_equal(a, b)
-
-
 class VehicleStage:
     """Road profile blocks in, body motion (and state) blocks out, exactly (FOH) and streaming.
 
@@ -492,10 +483,6 @@ class VehicleStage:
         # model, so the same numbers, for fewer columns.
         self._sim = FOHSimulator(self.model.select_outputs([n for n, _ in BODY_OUTPUTS]), dt)
         self.state_channels = ('t',) + tuple(self.model.state_names)
-        md = self._sim.modal
-        # process() skips the states when that leaves every output's sum unchanged: the
-        # outputs then take the same input terms with or without the states.
-        self._outputs_alone_exact = md is not None and _same_columns(md.out_cols, md.xy_cols)
         self._input_columns = None
 
     def _columns_of(self, block) -> list:
@@ -512,11 +499,9 @@ class VehicleStage:
     def process(self, block):
         """Body motion block for a road block (same time base)."""
         from msg_tools.blocks import Block
-
-        from .lti import _compiled_block
-        # Only the compiled step sums each output in a fixed order with or without the states
-        # (the numpy paths' matrix products may group differently).
-        if not self._outputs_alone_exact or _compiled_block() is None:
+        # Without the states only when that gives the bits of process_with_state (the node's
+        # call): a replay from the road then reproduces the live body motion exactly.
+        if not self._sim.outputs_alone_exact:
             return self.process_with_state(block)[0]
         samples = block.samples
         out = np.empty((samples.shape[0], len(self.output_channels)))

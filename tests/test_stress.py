@@ -194,8 +194,9 @@ def test_compiled_fused_stress_matches_numpy_and_is_row_independent(method, monk
 
 
 def test_compiled_stress_reads_strided_rows_and_splits_long_blocks():
-    """The force columns of a block (a strided view beside the time column) are read in place,
-    and a long block (split between two threads) gives each row the bits it gets alone."""
+    """The force columns of a block (a strided view beside the time column) give the bits of a
+    contiguous copy, and a long block (split between two threads) gives each row the bits it
+    gets alone."""
     from fatigue_node import compiled
     if compiled.kernels() is None:
         pytest.skip('C kernels not built')
