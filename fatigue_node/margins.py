@@ -116,7 +116,8 @@ def margin_of(knee_amplitude: float, max_amplitude: float) -> float:
 
 def decades_below_knee(sn: SNCurve, max_amplitude: float) -> float:
     """Decades of cycles between the knee and the largest cycle on the Basquin line:
-    ``log10(N(S_max) / N_e) = k log10(sigma_e / S_max)`` (inf for ``S_max = 0``)."""
+    ``log10(N(S_max) / N_e) = k log10(sigma_e / S_max)`` (inf for ``S_max = 0``).
+    """
     if max_amplitude <= 0.0:
         return math.inf
     return float(sn.k * math.log10(sn.knee_amplitude / max_amplitude))
@@ -124,7 +125,8 @@ def decades_below_knee(sn: SNCurve, max_amplitude: float) -> float:
 
 def sn_extrapolated(sn: SNCurve, max_amplitude: float) -> bool:
     """True when every cycle lies below the knee (margin > 1) on a curve that still damages
-    there: Basquin's line extrapolated (``'none'``) or Haibach's fictitious slope."""
+    there: Basquin's line extrapolated (``'none'``) or Haibach's fictitious slope.
+    """
     return sn.extension != 'endurance_limit' and \
         margin_of(sn.knee_amplitude, max_amplitude) > 1.0
 

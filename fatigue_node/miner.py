@@ -151,7 +151,8 @@ class RainflowMatrix:
 
     def add(self, cycles: np.ndarray) -> None:
         """Add cycles ``(c, >=3)`` (range, mean, count). Binning is deferred until the counts
-        are read, so adding is cheap; the counts (sums of 1 and 0.5) are exact either way."""
+        are read, so adding is cheap; the counts (sums of 1 and 0.5) are exact either way.
+        """
         if cycles.shape[0] == 0:
             return
         self._pending.append(np.array(cycles[:, :3], dtype=float))
@@ -285,7 +286,8 @@ class MinerDamage:
     def _account_many(self, cycles: np.ndarray, owner: np.ndarray,
                       d: Optional[np.ndarray] = None) -> None:
         """Damage, cycle counts and matrix cells of closed cycles ``(c, >=3)`` of the probes
-        ``owner (c,)``: one S-N evaluation for all probes (or their damages ``d``)."""
+        ``owner (c,)``: one S-N evaluation for all probes (or their damages ``d``).
+        """
         if cycles.shape[0] == 0:
             return
         P2 = 2 * self.n_probes
@@ -312,7 +314,8 @@ class MinerDamage:
 
     def max_amplitude(self, residue: str = 'half') -> np.ndarray:
         """Largest mean-corrected cycle amplitude ``sigma_ar`` [Pa] per probe, over the
-        cycles whose damage :meth:`provisional` (``residue``) or the final damage counts."""
+        cycles whose damage :meth:`provisional` (``residue``) or the final damage counts.
+        """
         rule = self.residue_rule if self.final is not None else residue
         out = self.max_amplitude_full.copy()
         if rule != 'repeat':
@@ -403,7 +406,8 @@ class MinerDamage:
 
     def provisional(self, residue: str = 'half') -> np.ndarray:
         """Damage if the stream ended now, per probe [-]: closed cycles plus the residue as
-        half cycles (``'half'``), or one repetition of the history (``'repeat'``)."""
+        half cycles (``'half'``), or one repetition of the history (``'repeat'``).
+        """
         if self.final is not None:
             return self.final.copy()
         if residue == 'half':
@@ -417,7 +421,8 @@ class MinerDamage:
 
     def matrix(self, p: int, residue: Optional[str] = 'half') -> RainflowMatrix:
         """Rainflow matrix of probe ``p``: closed cycles, plus the residue closed by the rule
-        ``residue`` unless None (after :meth:`finish`: the final cycles)."""
+        ``residue`` unless None (after :meth:`finish`: the final cycles).
+        """
         rule = self.residue_rule if self.final is not None else residue
         m = self.matrices_full[p].copy()
         if rule != 'repeat':

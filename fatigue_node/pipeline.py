@@ -96,7 +96,8 @@ _MAX_GAP_EVENTS = 50
 
 def sn_curve_from_params(fatigue_params: dict) -> SNCurve:
     """The S-N curve (material, mean-stress rule, extension, knee) of a ``fatigue`` section
-    (validated with :data:`FATIGUE_SCHEMA`)."""
+    (validated with :data:`FATIGUE_SCHEMA`).
+    """
     p = FATIGUE_SCHEMA.validate(fatigue_params)
     return SNCurve(load_material(p['material'], param='fatigue.material'), p['mean_stress'],
                    p['sn_extension'], p['knee_cycles'], p['compressive_mean_benefit'])
@@ -266,7 +267,8 @@ class FatigueStage:
 
     def finish(self, residue: Optional[str] = None) -> dict:
         """End of stream: close the residues (``'half'`` or ``'repeat'``, default the
-        ``residue`` parameter) and return :meth:`summary`."""
+        ``residue`` parameter) and return :meth:`summary`.
+        """
         residue = self.params['residue'] if residue is None else residue
         self.miner.finish(residue)
         return self.summary()
@@ -351,7 +353,8 @@ class FatigueStage:
     def current_margins(self) -> dict:
         """The component's margin keys now (as in :meth:`summary`) from the provisional
         damage of the last row (closed + residue as half cycles; the final damage once
-        finished), with the ``sn_extrapolation`` flag: what ``/diagnostics`` publishes."""
+        finished), with the ``sn_extrapolation`` flag: what ``/diagnostics`` publishes.
+        """
         D = self.miner.final if self.finished else self.last_provisional
         smax = self.miner.max_amplitude('half')
         worst = int(np.argmax(D))

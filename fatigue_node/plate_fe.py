@@ -203,7 +203,8 @@ class StaticSolution:
 
 def _factor(A):
     """Sparse LU of a symmetric positive-definite matrix: SuperLU in symmetric mode (minimum
-    degree on A^T + A, diagonal pivots), about 3x faster than the default column ordering."""
+    degree on A^T + A, diagonal pivots), about 3x faster than the default column ordering.
+    """
     return spla.splu(sp.csc_matrix(A), permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
                      options={'SymmetricMode': True})
 
@@ -330,7 +331,8 @@ class PlateModel:
     def rigid_modes(self) -> Tuple[np.ndarray, np.ndarray]:
         """Rigid-body modes: membrane (2 n, 3) = [x-translation, y-translation, rotation about
         z]; bending (3 n, 3) = [z-translation, rotation about x, rotation about y], about the
-        origin (the CG)."""
+        origin (the CG).
+        """
         x, y = self.nodes_xy[:, 0], self.nodes_xy[:, 1]
         n = self.n_nodes
         Pm = np.zeros((2 * n, 3))
@@ -366,7 +368,8 @@ class PlateModel:
 
     def _locate(self, x: float, y: float):
         """Elements whose closure contains (x, y), with local coordinates (an element edge
-        or node belongs to every adjacent element)."""
+        or node belongs to every adjacent element).
+        """
         self._check_on_plate(x, y)
         out = []
         tol = 1e-9 * max(self.Lx, self.Ly)
@@ -458,7 +461,8 @@ class PlateModel:
 
     def solve(self, f_membrane=None, f_bending=None, fixed_membrane=(), fixed_bending=()):
         """Static solve with the listed dofs held at zero (membrane dof 2 k + {0: u, 1: v},
-        bending dof 3 k + {0: w, 1: beta_x, 2: beta_y} of node k)."""
+        bending dof 3 k + {0: w, 1: beta_x, 2: beta_y} of node k).
+        """
         fm = _as_columns(f_membrane, 2 * self.n_nodes, 'f_membrane')
         fb = _as_columns(f_bending, 3 * self.n_nodes, 'f_bending')
         um = self._solve_fixed(self.K_membrane, fm, fixed_membrane)
@@ -467,7 +471,8 @@ class PlateModel:
 
     def default_supports(self) -> Tuple[Tuple[int, ...], Tuple[int, ...]]:
         """Statically determinate reference supports: membrane u, v at corner (x-, y-) and v
-        at (x+, y-); bending w at corners (x-, y-), (x+, y-), (x-, y+)."""
+        at (x+, y-); bending w at corners (x-, y-), (x+, y-), (x-, y+).
+        """
         c00, c10 = self.node_at(self.x0, self.y0), self.node_at(self.x0 + self.Lx, self.y0)
         c01 = self.node_at(self.x0, self.y0 + self.Ly)
         return (2 * c00, 2 * c00 + 1, 2 * c10 + 1), (3 * c00, 3 * c10, 3 * c01)
@@ -526,13 +531,15 @@ class PlateModel:
 
     def membrane_forces(self, points, u_membrane) -> np.ndarray:
         """Membrane force resultants [Nx, Ny, Nxy] (N/m) at points, (n_points, 3, k); on an
-        element edge or node, the average of the adjacent elements."""
+        element edge or node, the average of the adjacent elements.
+        """
         return self._point_average(points, u_membrane, 2,
                                    lambda el, xi, eta: el.Dm @ el.membrane_strain_B(xi, eta))
 
     def moments(self, points, u_bending) -> np.ndarray:
         """Bending moments [Mx, My, Mxy] (N m/m) at points, (n_points, 3, k), with
-        ``M = int sigma z dz`` (positive M: tension at the top, z = +t/2)."""
+        ``M = int sigma z dz`` (positive M: tension at the top, z = +t/2).
+        """
         return self._point_average(points, u_bending, 3,
                                    lambda el, xi, eta: el.Db @ el.curvature_B(xi, eta))
 
@@ -598,7 +605,8 @@ def _mount_positions(footprint, thickness, positions, mount_names, inset) -> np.
 
 def probe_points(mount_xy, radius: float = PROBE_RADIUS) -> np.ndarray:
     """The four probes (4, 2) [m] around a mount at ``mount_xy``: at ``radius`` from the bolt
-    axis in the +x, +y, -x, -y directions (p0 .. p3)."""
+    axis in the +x, +y, -x, -y directions (p0 .. p3).
+    """
     cx, cy = mount_xy
     return np.array([[cx + radius, cy], [cx, cy + radius], [cx - radius, cy],
                      [cx, cy - radius]])

@@ -286,7 +286,8 @@ def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray
 def _cached_residues(cache: Optional[dict], counters: Sequence['StreamingRainflow']):
     """``(values, indices, lengths)`` of the counters' residues, flat in counter order, from
     ``cache`` if it still describes them (each counter holds the very lists it was built
-    from: they are replaced, never edited, outside :func:`_process_many`), else None."""
+    from: they are replaced, never edited, outside :func:`_process_many`), else None.
+    """
     if not cache or len(cache['pv']) != len(counters):
         return None
     for rf, pv, pi in zip(counters, cache['pv'], cache['pi']):

@@ -240,7 +240,8 @@ def goodman_factor(mean: float, material: Material,
     """``g = 1 / (1 - sigma_m / S_u)`` (inf for sigma_m >= S_u): the time domain's Goodman
     rule (:func:`fatigue_node.sn.equivalent_amplitude`, amplitude-free for Goodman), so a
     compressive mean counts as 0 (``g = 1``) unless ``compressive_mean_benefit`` (then
-    ``g < 1``)."""
+    ``g < 1``).
+    """
     sm = float(mean)
     if not compressive_mean_benefit:
         sm = max(sm, 0.0)
@@ -290,7 +291,8 @@ def spectral_applicability(m: dict, mean: float = 0.0) -> Optional[str]:
 
 def dirlik_applicability(m: dict) -> Optional[str]:
     """None when Dirlik's parameters are defined for the moments ``m`` (m0, m1, m2, m4 > 0),
-    else why not (``'Dirlik parameters undefined: ...'``)."""
+    else why not (``'Dirlik parameters undefined: ...'``).
+    """
     try:
         D1, D2, D3, Q, R = _dirlik_params(m)
     except (ZeroDivisionError, ValueError, OverflowError):

@@ -1,4 +1,4 @@
-"""Stress at probe points from mount forces by quasi-static superposition (pure numpy).
+r"""Stress at probe points from mount forces by quasi-static superposition (pure numpy).
 
 The component is stiff compared with the road band (its first natural frequency lies far above
 it, checked by :func:`fatigue_node.plate_fe.natural_frequency_warning`), so the stress at each
@@ -6,7 +6,7 @@ probe is the superposition of unit-load stress fields (thesis sections 5.3-5.4):
 
 .. math::
 
-    \\sigma_{pc}(t) = \\sum_j H_{pcj} F_j(t)
+    \sigma_{pc}(t) = \sum_j H_{pcj} F_j(t)
 
 with ``p`` the probe, ``c`` the in-plane stress component ``[sxx, syy, sxy]`` (plane stress at a
 surface of the thin component) and ``j`` the force channel ``fx_<m>, fy_<m>, fz_<m>`` (N, force
@@ -123,7 +123,8 @@ _GEMM_SINGLE_THREAD_MNK = 65536 * 4
 
 def _product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
     """``f @ M`` (into ``out`` if given) computed in row chunks small enough for
-    single-threaded BLAS."""
+    single-threaded BLAS.
+    """
     n, k = f.shape
     rows = max(1, _GEMM_SINGLE_THREAD_MNK // max(1, k * M.shape[1]))
     if out is None:
@@ -244,7 +245,8 @@ class StressModel:
 
     def tensor(self, forces) -> np.ndarray:
         """Stress tensors ``(n, P, 3)`` in Pa from forces ``(n, F)`` in N (column order =
-        :attr:`force_channels`)."""
+        :attr:`force_channels`).
+        """
         f = self._forces(forces)
         return _product(f, self._HT).reshape(f.shape[0], self.n_probes, 3)
 
@@ -264,7 +266,8 @@ class StressModel:
         """:meth:`equivalent` for forces the caller has already checked (finite float
         ``f (n, F)``: no re-check): one matrix product per stress
         component into a contiguous (n, P) block, then the element-wise expression on those
-        blocks (single loops, no per-row strides)."""
+        blocks (single loops, no per-row strides).
+        """
         if method == 'component':
             return _product(f, self._H3[STRESS_COMPONENTS.index(component)])
         comp = np.empty((3, f.shape[0], self.n_probes))
@@ -297,7 +300,8 @@ class StressModel:
 
     def for_channels(self, channels: Sequence[str]) -> 'StressModel':
         """A model whose columns follow ``channels`` (every channel of this model must appear;
-        extra channels get zero influence)."""
+        extra channels get zero influence).
+        """
         channels = tuple(channels)
         missing = [c for c in self.force_channels if c not in channels]
         if missing:

@@ -1,7 +1,8 @@
 """rosbag2-layout MCAP bags: the names of :mod:`msg_tools.bag_write` (writer, interface
 definitions, type hashes, QoS, recorder schema), :mod:`msg_tools.bag_read` (reader, summary,
 replay schema) and :mod:`msg_tools.bag_recover` (crash recovery) in one place, for importers
-that say ``from msg_tools.bag import ...``."""
+that say ``from msg_tools.bag import ...``.
+"""
 from __future__ import annotations
 
 from .bag_read import REPLAY_SCHEMA, BagMessage, bag_files, bag_info, read_bag

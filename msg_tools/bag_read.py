@@ -78,7 +78,8 @@ def _not_mcap(mcap_path: Path, exc: BaseException) -> InputFileError:
 
 def _open_reader(mcap_path: Path, f):
     """The ``mcap`` library's reader and the file's summary; a file that does not start with
-    the MCAP magic, or has no readable summary/footer, is an InputFileError naming it."""
+    the MCAP magic, or has no readable summary/footer, is an InputFileError naming it.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 

@@ -149,7 +149,8 @@ def recover_bag(path, out=None, in_place: bool = False) -> RecoveryReport:
 def _recover_into(src: Path, dst_dir: Path, dst_name: str, tmp: Path,
                   in_place: bool) -> RecoveryReport:
     """Stream ``src`` into ``tmp``, then move it to ``dst_dir/dst_name`` (keeping the original
-    as ``.orig`` when ``in_place``) and write ``metadata.yaml``."""
+    as ``.orig`` when ``in_place``) and write ``metadata.yaml``.
+    """
     src_size = src.stat().st_size
     schemas: Dict[int, Schema] = {}
     channels: Dict[int, Channel] = {}

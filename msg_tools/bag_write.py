@@ -1,4 +1,4 @@
-"""Writing rosbag2-layout MCAP bags (pure; no rclpy): :class:`BagWriter` on ``mcap.Writer``,
+r"""Writing rosbag2-layout MCAP bags (pure; no rclpy): :class:`BagWriter` on ``mcap.Writer``,
 the interface definitions and type hashes it stores, QoS profiles, ``metadata.yaml`` and the
 recorder's parameter schema.
 
@@ -9,7 +9,7 @@ file laid out as rosbag2's MCAP storage plugin writes it, so that standard ROS 2
 * MCAP header profile ``ros2``;
 * one schema per message type, named ``pkg/msg/Type``, encoding ``ros2msg``, whose data is the
   full definition text: the root ``.msg`` text, then each dependency once, sorted, each as
-  ``"\\n" + "=" * 80 + "\\nMSG: pkg/Type\\n" + text`` (how rosbag2 builds it);
+  ``"\n" + "=" * 80 + "\nMSG: pkg/Type\n" + text`` (how rosbag2 builds it);
 * one channel per topic with message encoding ``cdr`` and metadata ``offered_qos_profiles``
   (YAML, rosbag2 version 9 spelling) and ``topic_type_hash`` (RIHS01, read from the ``.json``
   that ships beside each ``.msg``);
@@ -94,7 +94,8 @@ def normalize_type_name(type_name: str) -> str:
 
 def _share_dirs(package: str) -> List[Path]:
     """Candidate ``<prefix>/share/<package>`` directories, most specific first (looked up once
-    per package and ``AMENT_PREFIX_PATH``: a recorder registers a dozen topics at start-up)."""
+    per package and ``AMENT_PREFIX_PATH``: a recorder registers a dozen topics at start-up).
+    """
     return list(_share_dirs_cached(package, os.environ.get('AMENT_PREFIX_PATH', ''),
                                    sys.prefix))
 
@@ -168,7 +169,8 @@ def _dependencies(text: str, package: str) -> List[str]:
 
 def message_definition(type_name: str) -> str:
     """Full ``ros2msg`` definition text of a message type (see :func:`_message_definition`);
-    cached per type and interface search path."""
+    cached per type and interface search path.
+    """
     return _message_definition_cached(normalize_type_name(type_name),
                                       os.environ.get('AMENT_PREFIX_PATH', ''))
 
@@ -179,10 +181,10 @@ def _message_definition_cached(type_name: str, _ament_prefix_path: str) -> str:
 
 
 def _message_definition(type_name: str) -> str:
-    """Full ``ros2msg`` definition text of a message type, as rosbag2 stores it in MCAP.
+    r"""Full ``ros2msg`` definition text of a message type, as rosbag2 stores it in MCAP.
 
     The root type's ``.msg`` text, then every (transitive) dependency once, sorted by name,
-    each preceded by ``"\\n" + "=" * 80 + "\\nMSG: pkg/Type\\n"``.
+    each preceded by ``"\n" + "=" * 80 + "\nMSG: pkg/Type\n"``.
 
     Parameters
     ----------
@@ -210,7 +212,8 @@ def _message_definition(type_name: str) -> str:
 
 def type_hash(type_name: str) -> str:
     """The RIHS01 type hash of ``pkg/msg/Type`` from the installed ``.json`` description
-    (cached per type and interface search path)."""
+    (cached per type and interface search path).
+    """
     return _type_hash_cached(normalize_type_name(type_name),
                              os.environ.get('AMENT_PREFIX_PATH', ''))
 

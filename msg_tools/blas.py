@@ -24,7 +24,8 @@ __all__ = ['one_blas_thread']
 @functools.lru_cache(maxsize=1)
 def _controller():
     """A ``ThreadpoolController`` of the BLAS libraries, made once after numpy's and scipy's
-    are loaded (making one scans every loaded library: ~2 ms, asked at every replay)."""
+    are loaded (making one scans every loaded library: ~2 ms, asked at every replay).
+    """
     import numpy  # noqa: F401  (numpy's OpenBLAS)
     import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS, loaded by scipy.linalg)
     from threadpoolctl import ThreadpoolController

@@ -43,7 +43,8 @@ def sample_index(t, dt: float):
 
 def _scalar_index(t, dt: float) -> int:
     """``int(sample_index(t, dt))`` for one time, in plain Python floats (``round`` rounds
-    half to even like ``np.rint``); numpy only for a non-finite ratio."""
+    half to even like ``np.rint``); numpy only for a non-finite ratio.
+    """
     x = float(t) / dt
     if math.isfinite(x):
         return int(round(x))
@@ -142,7 +143,8 @@ def _float64_multi_array():
 def _plain(x) -> str:
     """A number in an error message as plain text (``0.0015``, ``nan``; never
     ``np.float64(...)``), with 9 significant digits: enough to show why a step missed the
-    1e-6 relative tolerance. Anything else as its ``repr``."""
+    1e-6 relative tolerance. Anything else as its ``repr``.
+    """
     if isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool):
         return f'{float(x):.9g}'
     return repr(x)

@@ -71,7 +71,8 @@ def validate_domain_id(value, name: str = '--domain-id') -> int:
 
 def domain_ports(domain_id: int, participants: int = PROBED_PARTICIPANTS) -> Tuple[int, ...]:
     """The UDP ports a live participant of ``domain_id`` binds (multicast discovery port, then
-    the discovery and user unicast ports of participant ids ``0..participants-1``)."""
+    the discovery and user unicast ports of participant ids ``0..participants-1``).
+    """
     base = PORT_BASE + DOMAIN_GAIN * validate_domain_id(domain_id, 'domain_id')
     ports = [base + OFFSET_DISCOVERY_MULTICAST]
     for pid in range(participants):

@@ -64,7 +64,8 @@ _STAGING_SUFFIX = re.compile(r'\.partial-\d+(?:-\d+)?$')
 
 def final_name(name: str) -> str:
     """The directory name an output will have once committed: ``name`` without a staging
-    suffix (``corner.partial-4242`` -> ``corner``); bag files are named after it."""
+    suffix (``corner.partial-4242`` -> ``corner``); bag files are named after it.
+    """
     return _STAGING_SUFFIX.sub('', name)
 
 

@@ -206,7 +206,8 @@ _SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 def read_yaml_file(path, kind: str):
     """Parse a YAML file; a missing, unreadable, binary (not UTF-8 text) or invalid file is an
     InputFileError that names the path and the ``kind`` of file (``'params'``, ``'material'``,
-    ``'mounts'``)."""
+    ``'mounts'``).
+    """
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -263,7 +264,8 @@ def load_params_file(path) -> Dict[str, Dict[str, Any]]:
 
 def section_from_file(path, schema: 'ParamSchema') -> Dict[str, Any]:
     """The validated section ``schema.node_name`` of the params file ``path`` (a node that
-    shares another node's section, e.g. the fatigue node the component geometry)."""
+    shares another node's section, e.g. the fatigue node the component geometry).
+    """
     return schema.validate(node_section(load_params_file(path), schema.node_name))
 
 

@@ -39,7 +39,8 @@ _TIME = {b'\x00\x01': struct.Struct('<iI'), b'\x00\x00': struct.Struct('>iI')}
 
 def block_end_time_ns(raw: bytes) -> Optional[int]:
     """Simulation time [ns] of the last sample of a block's CDR bytes; None if it does not
-    decode as a block with at least one sample."""
+    decode as a block with at least one sample.
+    """
     try:
         msg = decode_float64_multi_array(raw)
     except BlockError:
@@ -83,7 +84,8 @@ class SimClockStamper:
 
     def log_time(self, topic: str, sim_ns: Optional[int] = None) -> int:
         """The log time of the next message on ``topic`` whose own simulation time is
-        ``sim_ns`` (None: the message has none; the latest simulation time seen is used)."""
+        ``sim_ns`` (None: the message has none; the latest simulation time seen is used).
+        """
         if sim_ns is None:
             sim_ns = self.now_ns
         elif sim_ns > self.now_ns:

@@ -64,7 +64,8 @@ def _broken_command(name, exc):
 
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (``prog: error: ...``, exit 2)
-    instead of the usage text followed by the error; ``--help`` shows the usage."""
+    instead of the usage text followed by the error; ``--help`` shows the usage.
+    """
 
     def error(self, message):
         self.exit(2, f'{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n')
@@ -90,7 +91,8 @@ def build_parser():
 
 def _stdout_to_devnull() -> None:
     """After a BrokenPipeError: send what is still buffered for stdout to os.devnull, so that
-    the interpreter's final flush does not raise again (Python docs, "Note on SIGPIPE")."""
+    the interpreter's final flush does not raise again (Python docs, "Note on SIGPIPE").
+    """
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

@@ -131,7 +131,8 @@ def params_from_tree(tree: Mapping[str, Mapping[str, Any]], source: str = '<tree
 
 def _check_files(sections: Mapping[str, Mapping[str, Any]]) -> None:
     """Values that name things the schemas cannot check (a material by name or file) are
-    resolved now, before a run creates any output: one error naming the parameter."""
+    resolved now, before a run creates any output: one error naming the parameter.
+    """
     fatigue = sections.get('fatigue')
     if fatigue is not None and 'material' in fatigue:
         from fatigue_node.materials import load_material

@@ -98,7 +98,8 @@ def _road_plot(plt, road: Block, params, path: Path) -> Path:
 
 def _road_band(params):
     """``(speed [m/s], n_min, n_max [cycles/m])`` of the road section, or None without a
-    constant speed (the PSD in spatial frequency needs one)."""
+    constant speed (the PSD in spatial frequency needs one).
+    """
     if params is None:
         return None
     section = params['road_profile']
@@ -112,7 +113,8 @@ def _road_band(params):
 
 def _spread(positions, gap: float):
     """Positions (axes fraction, any order) moved apart to at least ``gap``, as little as
-    possible, kept in [0, 1]: label placement without overlap."""
+    possible, kept in [0, 1]: label placement without overlap.
+    """
     order = np.argsort(positions)
     y = np.asarray(positions, dtype=float)[order].copy()
     for i in range(1, len(y)):
@@ -129,7 +131,8 @@ def _spread(positions, gap: float):
 def _road_figure(plt, road: Block, params):
     """The road figure: elevation under the front wheels and, with a constant speed, the
     measured displacement PSD against the ISO 8608 class means over the analysed band
-    ``[n_min, n_max]``, class letters at the band's right end, apart."""
+    ``[n_min, n_max]``, class letters at the band's right end, apart.
+    """
     from scipy.signal import welch
 
     from suspension_sim.road import ISO8608_CLASSES, displacement_psd
@@ -201,7 +204,8 @@ def _forces_plot(plt, forces: Block, path: Path) -> Path:
 
 def _forces_figure(plt, forces: Block):
     """Mount forces, one panel per mount (columns) and axis (rows: fx, fy, fz), each axis
-    row on a shared scale so that the mounts compare at a glance."""
+    row on a shared scale so that the mounts compare at a glance.
+    """
     mounts = [ch[3:] for ch in forces.channels[1:] if ch.startswith('fx_')]
     cols = max(1, len(mounts))
     fig, axes = plt.subplots(3, cols, figsize=(max(6.0, 3.2 * cols), 6.6), sharex=True,

@@ -397,7 +397,7 @@ def _run_scenario(task) -> List[Dict[str, Any]]:
 
 
 def _point_motion(body: np.ndarray, mounts_stage) -> Dict[str, float]:
-    """rms vertical displacement and acceleration of the component CG's body point."""
+    """Root mean square vertical displacement and acceleration of the component CG's body point."""
     x, y = (float(v) for v in mounts_stage.component.cg[:2])
     col = mounts_stage.input_channels.index          # the body-motion channels
     # small angles, ISO 8855: vertical motion of (x, y) = heave - x pitch + y roll
@@ -517,7 +517,8 @@ def miner_aggregate(damages: Sequence[float], durations_s: Sequence[float]) -> D
 
 def _worst_flags(rows) -> Dict[str, dict]:
     """Each validity flag over seeds: the worst seed's (failing before passing, then the
-    largest value). The S-N extrapolation flag is recomputed from the row's margin."""
+    largest value). The S-N extrapolation flag is recomputed from the row's margin.
+    """
     out: Dict[str, dict] = {}
     for r in rows:
         for name, flag in (r.get('validity') or {}).items():
@@ -532,7 +533,8 @@ def _combined_margins(sn, n_ref: float, damage_rate: float, reference_s: float,
                       max_amplitude_pa: float, life_hours: float, life_ci=None,
                       rate_ci=None) -> Dict[str, Any]:
     """S_eq (at ``n_ref`` cycles per ``reference_s`` seconds), margin and verdict of a
-    damage rate [1/s]."""
+    damage rate [1/s].
+    """
     from fatigue_node import margins as mg
     seq = mg.equivalent_amplitude_of_damage(sn, damage_rate * reference_s, n_ref) / 1e6
     out = {'equivalent_amplitude_mpa': seq,
@@ -766,7 +768,8 @@ def table_markdown(table: Sequence[Dict[str, Any]], grid: bool = False) -> str:
 
 def display_order(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
     """The rows for text output: per (road class, speed, mount), the thesis locations in
-    their order (corner, front, cg, center), then the other placements by name."""
+    their order (corner, front, cg, center), then the other placements by name.
+    """
     def key(r):
         p = r['placement']
         rank = THESIS_LOCATIONS.index(p) if p in THESIS_LOCATIONS else len(THESIS_LOCATIONS)

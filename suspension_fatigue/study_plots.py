@@ -35,7 +35,8 @@ def modal_displacement_map(vehicle_params, xs, ys, road_params=None) -> np.ndarr
     With ``road_params`` (a ``road_profile`` section) each mode is weighted by its
     participation in the body response to that road (20 s simulated;
     :func:`suspension_sim.modal.modal_participation`), so a mode the road does not excite
-    (roll under identical tracks) does not count; without, every dominant mode weighs 1."""
+    (roll under identical tracks) does not count; without, every dominant mode weighs 1.
+    """
     from suspension_sim.modal import (dominant_modes, modal_analysis, modal_participation,
                                       point_displacement)
     from suspension_sim.vehicle import build_vehicle_model
@@ -61,7 +62,8 @@ def modal_displacement_map(vehicle_params, xs, ys, road_params=None) -> np.ndarr
 def life_error_bars(rows: Sequence[Dict]) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bar heights and error bars of aggregated study rows: the Miner-consistent
     ``life_hours`` [h] and the distances down and up to its ``life_hours_ci`` ends [h]
-    (0 where a row has no interval, e.g. one seed)."""
+    (0 where a row has no interval, e.g. one seed).
+    """
     life = np.array([r['life_hours'] for r in rows], dtype=float)
     ci = [r.get('life_hours_ci') for r in rows]
     lo = np.array([v - c[0] if c else 0.0 for v, c in zip(life, ci)])

@@ -1,2 +1,3 @@
 """Road profiles, bond-graph vehicle models, exact discrete-time simulation, modal analysis and
-the component on its mounts. Pure numpy/scipy: nothing here imports rclpy except ``nodes``."""
+the component on its mounts. Pure numpy/scipy: nothing here imports rclpy except ``nodes``.
+"""

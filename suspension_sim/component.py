@@ -347,7 +347,8 @@ def _skew(r) -> np.ndarray:
 
 def point_matrix(p) -> np.ndarray:
     """``G(p) = [I, -[p]x]`` (3, 6): rigid motion (t, omega) at a CG -> displacement ``t +
-    omega x p`` of the point ``p`` [m] relative to it."""
+    omega x p`` of the point ``p`` [m] relative to it.
+    """
     return np.hstack([np.eye(3), -_skew(p)])
 
 
@@ -483,7 +484,8 @@ def _label(fractions: np.ndarray) -> str:
 def _align_degenerate(w2: np.ndarray, Phi: np.ndarray, M: np.ndarray,
                       rtol: float = 1e-8) -> np.ndarray:
     """Within each cluster of equal eigenvalues pick the M-orthonormal basis closest to the
-    coordinate axes (a symmetric layout has equal x and y modes; eigh's basis is arbitrary)."""
+    coordinate axes (a symmetric layout has equal x and y modes; eigh's basis is arbitrary).
+    """
     Phi = Phi.copy()
     i = 0
     while i < len(w2):

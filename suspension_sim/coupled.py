@@ -46,7 +46,8 @@ _ACC_OUTPUTS = ('body_heave_acc', 'body_pitch_acc', 'body_roll_acc')
 
 def scaled_component(cp: ComponentParams, mass: float) -> ComponentParams:
     """The same component and layout with mass ``mass`` [kg]: inertia, mount stiffness and
-    damping scale with the mass, so the mount frequencies and damping ratios are unchanged."""
+    damping scale with the mass, so the mount frequencies and damping ratios are unchanged.
+    """
     if not (np.isfinite(mass) and mass > 0):
         raise ParameterError('component_mass', 'a positive mass in kg', mass)
     s = mass / cp.mass
@@ -78,7 +79,8 @@ def series(first: StateSpace, first_outputs: Sequence[str], second: StateSpace) 
 
 def one_way_model(vehicle_params: Mapping[str, Any], cp: ComponentParams) -> StateSpace:
     """Vehicle without the component, then the base-excited component (series); inputs
-    ``z_<c>, zd_<c>``; outputs ``fx_<m>, fy_<m>, fz_<m>`` [N] (dynamic)."""
+    ``z_<c>, zd_<c>``; outputs ``fx_<m>, fy_<m>, fz_<m>`` [N] (dynamic).
+    """
     p = dict(vehicle_params)
     p['model'] = 'full_car'
     return series(build_vehicle_model(p), _ACC_OUTPUTS, component_model(cp))
@@ -86,7 +88,8 @@ def one_way_model(vehicle_params: Mapping[str, Any], cp: ComponentParams) -> Sta
 
 def coupled_model(vehicle_params: Mapping[str, Any], cp: ComponentParams) -> StateSpace:
     """The bond-graph full car with the component (vehicle issue); outputs renamed to the mount
-    names and restricted to ``fx_<m>, fy_<m>, fz_<m>`` [N], then the body outputs."""
+    names and restricted to ``fx_<m>, fy_<m>, fz_<m>`` [N], then the body outputs.
+    """
     model = build_full_car_with_component(dict(vehicle_params), cp.mass, cp.inertia, cp.cg,
                                           cp.mount_points, cp.mount_stiffness,
                                           cp.mount_damping)

@@ -278,7 +278,8 @@ class FOHSimulator:
         """The streaming state as plain lists (JSON-serializable): ``x`` and ``u_last``.
 
         Floats survive JSON exactly, so a restored stream continues with the same bits as an
-        uninterrupted one fed the same blocks."""
+        uninterrupted one fed the same blocks.
+        """
         x = self.x
         return {'version': self.STATE_VERSION, 'dt': self.dt,
                 'x': None if x is None else x.tolist(),
@@ -477,7 +478,8 @@ class FOHSimulator:
     def _scratch(self, name: str, k: int, width: int, dtype) -> np.ndarray:
         """A reused (k, width) work array: fresh large arrays cost page faults on every block
         (about as much as the arithmetic); blocks longer than ``SCRATCH_MAX_ROWS`` samples get a
-        temporary instead, so one long call does not pin its memory."""
+        temporary instead, so one long call does not pin its memory.
+        """
         if k > SCRATCH_MAX_ROWS:
             return np.empty((k, width), dtype=dtype)
         key = (name, width, np.dtype(dtype).char)
@@ -493,7 +495,8 @@ _B01 = np.array([0.0, 1.0])
 def _power_table(log_lam: np.ndarray, size: int) -> np.ndarray:
     """``exp(t log_lam)`` for ``t = 0..size-1``, shape (size, r), by doubling:
     rows ``[n, 2n)`` are rows ``[0, n)`` times ``exp(n log_lam)`` (each entry a product of at
-    most ``log2(size)`` correctly rounded exponentials, against ``size * r`` complex ``exp``)."""
+    most ``log2(size)`` correctly rounded exponentials, against ``size * r`` complex ``exp``).
+    """
     out = np.empty((size, log_lam.size), dtype=complex)
     out[0] = 1.0
     n = 1
@@ -553,7 +556,8 @@ SCRATCH_MAX_ROWS = 65536
 
 def _columns(mask):
     """``mask`` (bool per input) as a slice when its True entries are contiguous, an index
-    array otherwise, or None when none is True (indexing by a slice makes no copy)."""
+    array otherwise, or None when none is True (indexing by a slice makes no copy).
+    """
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return None
@@ -564,7 +568,8 @@ def _columns(mask):
 
 def modal_form(d: 'DiscreteFOH', max_cond: float = MODAL_MAX_COND) -> Optional[ModalFOH]:
     """The modal (diagonalized) form of ``d``, or None if ``Phi`` is defective or its
-    eigenvector matrix ill-conditioned (``cond(V) > max_cond``): then use the general path."""
+    eigenvector matrix ill-conditioned (``cond(V) > max_cond``): then use the general path.
+    """
     n = d.Phi.shape[0]
     if n == 0:
         return None

@@ -107,7 +107,8 @@ class MountForceStage:
 
     def _check(self, samples: np.ndarray) -> None:
         """Finite time and accelerations, time step ``dt``; BlockError naming the channel and
-        sample otherwise."""
+        sample otherwise.
+        """
         t = samples[:, 0]
         u = samples[:, self._acc_columns]
         if not (np.isfinite(u).all() and np.isfinite(t).all()):
@@ -156,7 +157,8 @@ class MountForceStage:
 
 def _allowable_deflection(mount_params) -> Optional[float]:
     """``mount_max_deflection`` [m] of a ``mount_force`` section (None when 0 or when the
-    stage is built from resolved :class:`ComponentParams`)."""
+    stage is built from resolved :class:`ComponentParams`).
+    """
     if isinstance(mount_params, ComponentParams):
         return None
     from .component import MOUNT_FORCE_SCHEMA
@@ -228,7 +230,8 @@ class MountDeflectionMonitor:
 
     def process(self, samples: np.ndarray, columns, x0) -> None:
         """Advance over a checked body-motion block (inputs ``columns`` of ``samples``);
-        ``x0``: the force simulator's initial state (used when this stream starts)."""
+        ``x0``: the force simulator's initial state (used when this stream starts).
+        """
         if samples.shape[0] == 0:
             return
         if self.simulator.x is None and self.simulator.u_last is None:
@@ -241,7 +244,8 @@ class MountDeflectionMonitor:
 
     def per_axis(self) -> dict:
         """``{axis: {'three_sigma_m', 'peak_m', 'mount'}}``: the largest over the mounts [m]
-        (``mount``: the mount of the peak)."""
+        (``mount``: the mount of the peak).
+        """
         n = max(self.count, 1)
         mean = self.sum / n
         var = np.maximum(self.sumsq / n - mean ** 2, 0.0)
@@ -257,7 +261,8 @@ class MountDeflectionMonitor:
     def check(self) -> dict:
         """Validity flag ``{value, threshold, ok, advice, per_axis, samples}``: ``value`` the
         largest peak deflection [m] over the axes and mounts, ``threshold`` the allowable
-        (None: not checked, ok)."""
+        (None: not checked, ok).
+        """
         axes = self.per_axis()
         worst = max(_AXES, key=lambda a: axes[a]['peak_m'])
         value = axes[worst]['peak_m']

@@ -257,7 +257,8 @@ def isotropic_coherence(n, track_width: float, waviness: float = ISO8608_WAVINES
 def octave_band_edges(n_min: float, n_max: float) -> np.ndarray:
     """Octave band edges ``n_min * 2^k`` [cycles/m] covering ``[n_min, n_max]``.
 
-    The last band is kept only if at least half an octave wide (ends at ``n_max``)."""
+    The last band is kept only if at least half an octave wide (ends at ``n_max``).
+    """
     edges = [n_min]
     while edges[-1] * 2.0 <= n_max * (1.0 + 1e-9):
         edges.append(edges[-1] * 2.0)

@@ -108,7 +108,8 @@ VEHICLE_SIM_SCHEMA = ParamSchema(_N, (
 
 def validate_vehicle_params(params: Dict) -> Dict:
     """Validate ``params`` (a ``vehicle_sim`` section) with :data:`VEHICLE_SIM_SCHEMA` and the
-    cross-key rules; returns the full validated dict. Raises ParameterError naming the key."""
+    cross-key rules; returns the full validated dict. Raises ParameterError naming the key.
+    """
     p = VEHICLE_SIM_SCHEMA.validate(params)
     if p['model'] == 'full_car_seat':
         for key in ('seat_mass', 'seat_stiffness'):
@@ -593,7 +594,8 @@ class VehicleStage:
     def _count_pull(self, tyre: np.ndarray, samples: np.ndarray, cols) -> None:
         """Add the samples whose total tyre force is below zero (``tyre`` (k, n_c), dynamic
         part without the rate feedthrough; the elevations are columns ``cols`` of
-        ``samples``)."""
+        ``samples``).
+        """
         if self._tyre_reads_rate:
             z = samples[:, cols]
             prev = self._z_prev if self._samples else z[0]
@@ -638,13 +640,15 @@ class VehicleStage:
     def tyre_pull_fraction(self) -> Dict[str, float]:
         """Fraction of the samples so far at which each tyre would pull (total force < 0).
 
-        Keys ``'FL', 'FR', 'RL', 'RR'`` for the model's corners; 0.0 before any sample."""
+        Keys ``'FL', 'FR', 'RL', 'RR'`` for the model's corners; 0.0 before any sample.
+        """
         n = max(self._samples, 1)
         return {c.upper(): float(k) / n for c, k in zip(self.corners, self._pull)}
 
     def tyre_pull_warning(self, threshold: float = TYRE_PULL_WARN_FRACTION):
         """A one-line warning when a tyre pulls in more than ``threshold`` of the samples,
-        else None."""
+        else None.
+        """
         frac = self.tyre_pull_fraction()
         worst = max(frac, key=frac.get)
         if frac[worst] <= threshold:
@@ -655,7 +659,8 @@ class VehicleStage:
 
     def tyre_pull_flag(self, threshold: float = TYRE_PULL_WARN_FRACTION) -> dict:
         """The validity flag of the summaries: ``{'value': worst fraction, 'threshold',
-        'ok', 'advice'}`` (``advice`` None when ok; the format of the other flags)."""
+        'ok', 'advice'}`` (``advice`` None when ok; the format of the other flags).
+        """
         frac = self.tyre_pull_fraction()
         worst = max(frac.values()) if frac else 0.0
         return {'value': worst, 'threshold': float(threshold), 'ok': worst <= threshold,

@@ -100,7 +100,8 @@ _PROJECT_IMPORT_SKIP = re.compile(r"could not import '(?:%s)(?:\.|')" % '|'.join
 
 def _project_import_skip_fails(report):
     """Turn a skip for a project module that did not import into a failure (a broken module of
-    the project must fail, never skip); optional third-party packages may still skip."""
+    the project must fail, never skip); optional third-party packages may still skip.
+    """
     longrepr = report.longrepr
     if report.skipped and isinstance(longrepr, tuple) and _PROJECT_IMPORT_SKIP.search(
             str(longrepr[2])):

@@ -21,7 +21,8 @@ import numpy as np
 def _second_order(Mm, Kk, Cc, Kin, Cin, elevation=False):
     """``M q'' + C q' + K q = Kin zr + Cin zr'`` as ``[q, q']`` (inputs ``[zr, zr']``), or with
     ``elevation`` as ``[q, v]``, ``v = q' - M^-1 Cin zr`` (inputs ``zr`` alone: then
-    ``v' = M^-1 (-K q - C q' + Kin zr)`` with ``q' = v + M^-1 Cin zr``)."""
+    ``v' = M^-1 (-K q - C q' + Kin zr)`` with ``q' = v + M^-1 Cin zr``).
+    """
     nd = Mm.shape[0]
     if elevation:
         Minv = np.linalg.inv(Mm)
@@ -131,7 +132,8 @@ def _body_outputs(A, B, nd, dof_index):
 def from_params(p, elevation=False):
     """The reference model for a validated ``vehicle_sim`` dict ``p`` (same conventions).
 
-    ``elevation``: full cars only, inputs the road elevations alone (FL FR RL RR)."""
+    ``elevation``: full cars only, inputs the road elevations alone (FL FR RL RR).
+    """
     x, y = p['corner_x'], p['corner_y']
     k, c, mu = p['spring_stiffness'], p['damping'], p['unsprung_mass']
     kt, ct = p['tire_stiffness'], p['tire_damping']
@@ -153,7 +155,8 @@ def from_params(p, elevation=False):
 def simulate_elevation(p, t, z):
     """Body outputs (k, 9) of the full-car reference (:func:`from_params` with ``elevation``)
     for road elevations ``z`` (k, 4) [m] at times ``t`` [s], by ``scipy.signal.lsim`` (linear
-    interpolation of ``z``), from rest at zero deflection."""
+    interpolation of ``z``), from rest at zero deflection.
+    """
     import scipy.signal
     A, B, C, D = from_params(p, elevation=True)
     # from rest: q = 0 and q' = 0, so v = -M^-1 Cin z(0) = -B[:nd] z(0)

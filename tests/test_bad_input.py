@@ -326,7 +326,8 @@ def test_spectral_cross_check_of_degenerate_signals(kind):
 
 def test_dirlik_undefined_moments_give_a_note():
     """Moments with x_m = gamma^2 (D1 = 0: Dirlik's Q divides by zero) and the near-constant
-    moments of a pothole run's first blocks (which raised ZeroDivisionError)."""
+    moments of a pothole run's first blocks (which raised ZeroDivisionError).
+    """
     from fatigue_node.spectral import dirlik_damage, spectral_cross_check
     d1_zero = {0: 1e12, 1: 0.5e12, 2: 0.5e12, 4: 0.5e12}
     res = spectral_cross_check(None, None, 10.0, _mat(), 0.0, moments=d1_zero)

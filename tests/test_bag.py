@@ -1,6 +1,7 @@
 """msg_tools.bag_write / bag_read / bag_recover: rosbag2-layout MCAP bags read back by mcap
 and by the independent rosbags package; crash safety (SIGKILL of a writer process) and stream
-recovery."""
+recovery.
+"""
 from __future__ import annotations
 
 import os

@@ -1,5 +1,6 @@
 """msg_tools.bag_read and the replay's block reading, against independent readers: the rosbags
-package (its own MCAP reader and CDR deserializer) and the written messages themselves."""
+package (its own MCAP reader and CDR deserializer) and the written messages themselves.
+"""
 from __future__ import annotations
 
 import random
@@ -73,7 +74,8 @@ def test_split_modules_and_the_compatibility_names():
 
 def test_log_time_order_across_chunks_equals_rosbags(tmp_path):
     """Times jump back and forth between writes (chunks overlap in time): read_bag gives
-    every message once in log-time order, as rosbags does; a topic selection too."""
+    every message once in log-time order, as rosbags does; a topic selection too.
+    """
     rng = random.Random(11)
     times = rng.sample(range(0, 10 ** 6, 1000), 200)          # distinct: no tie ambiguity
     written = []
@@ -132,7 +134,8 @@ def test_truncated_or_foreign_file_is_one_input_file_error(tmp_path):
 @pytest.mark.parametrize('little_endian', [True, False])
 def test_replay_blocks_equal_rosbags_decoding(tmp_path, little_endian):
     """bag_blocks (mcap library + numpy-view decoding) against rosbags' reader and CDR
-    deserializer: same channels and bit-identical samples, aligned, writable, not shared."""
+    deserializer: same channels and bit-identical samples, aligned, writable, not shared.
+    """
     blocks = [_stream(i) for i in range(12)]
     with BagWriter(tmp_path / 'bag', chunk_size=3000) as bag:
         bag.add_topic(TOPICS[1], F64)

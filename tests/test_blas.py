@@ -1,5 +1,6 @@
 """one_blas_thread (the study's tasks) limits numpy's and scipy's own BLAS builds, whatever was
-imported before; elsewhere the BLAS thread count changes only the rounding."""
+imported before; elsewhere the BLAS thread count changes only the rounding.
+"""
 import json
 import subprocess
 import sys
@@ -32,7 +33,8 @@ def test_blas_thread_count_changes_only_the_rounding():
     """Runs and replays keep the process's BLAS setting (no limit forced): 1 and 8 BLAS threads
     give the same damage to rounding (the build's expm / eig / FE solve may round differently
     with many threads), and one thread count gives the same bits twice (what a replay on the
-    same machine and setting relies on)."""
+    same machine and setting relies on).
+    """
     import numpy as np
     import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS loaded, so the limits reach it)
     from threadpoolctl import threadpool_limits

@@ -146,7 +146,8 @@ def test_inertia_field_matches_inverse_matrix():
 
 def test_algebraic_loop_resolved_and_reported():
     """Sf -> 0a{R1} -> 1b{R2} -> 0c{R3, C}: the resistors form an algebraic loop (arbitrary
-    causality); hand result q' = (R1 f - q/C) / (R1 + R2) - q / (C R3)."""
+    causality); hand result q' = (R1 f - q/C) / (R1 + R2) - q / (C R3).
+    """
     R1, R2, R3, Cv = 2.0, 3.0, 5.0, 0.1
     g = BondGraph('loop')
     g.add(Sf('f'))

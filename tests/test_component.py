@@ -1,5 +1,6 @@
 """The component on its mounts: parameters, locations, quasi-statics, transmissibility,
-streaming (tests against closed forms, scipy.signal.lsim and independent kinematics)."""
+streaming (tests against closed forms, scipy.signal.lsim and independent kinematics).
+"""
 import json
 
 import numpy as np
@@ -80,7 +81,8 @@ def test_pad_and_bolt_in_parallel():
 
 def test_quasi_static_inertial_force_and_moment():
     """Constant body acceleration and angular acceleration: the mount forces carry exactly the
-    component's inertial force m a_c and moment J alpha (a_c from independent kinematics)."""
+    component's inertial force m a_c and moment J alpha (a_c from independent kinematics).
+    """
     dt = 1e-3
     stage = MountForceStage(ASYM, dt)
     cp = stage.component
@@ -123,7 +125,8 @@ def _single_axis_params(kx, kz, cx, cz, h=0.3):
 def _closed_form_transmissibility(f, m, k, c):
     """Base excitation: force on the mass / (m * base acceleration) = (k + j w c) /
     (k - m w^2 + j w c); its modulus is the textbook sqrt(1 + (2 zeta r)^2) /
-    sqrt((1 - r^2)^2 + (2 zeta r)^2)."""
+    sqrt((1 - r^2)^2 + (2 zeta r)^2).
+    """
     w = 2 * np.pi * f
     return (k + 1j * w * c) / (k - m * w ** 2 + 1j * w * c)
 
@@ -249,7 +252,8 @@ def test_gravity_tilt_static_pitch_and_roll(location):
     """A static front-up body pitch of 2 degrees: the mounts hold the component against the
     rearward component of gravity in the body frame, sum of fx = m g sin(2 deg) (forward,
     ISO 8855 x forward); a static left-up roll of 2 degrees: sum of fy = m g sin(2 deg)
-    (leftward); the vertical sum stays the weight (to second order)."""
+    (leftward); the vertical sum stays the weight (to second order).
+    """
     dt, n = 1e-3, 2000
     stage = MountForceStage({'location': location}, dt)
     cp = stage.component

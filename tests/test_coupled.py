@@ -1,5 +1,6 @@
 """One-way vs coupled component models; the bond-graph coupled car against an independent
-Newton-Euler derivation."""
+Newton-Euler derivation.
+"""
 import numpy as np
 import pytest
 
@@ -13,7 +14,8 @@ F = np.logspace(-1, 2, 60)
 
 def _road_to_force(model, n_forces, velocity_first=False):
     """Frequency response road elevation -> mount forces (the bond graph's road input is the
-    velocity zd; its z enters displacement outputs only): H_z + j w H_zd."""
+    velocity zd; its z enters displacement outputs only): H_z + j w H_zd.
+    """
     H = model.frequency_response(F)[:, :n_forces]
     w = 2j * np.pi * F
     return H[:, :, :4] + H[:, :, 4:] * w[:, None, None]

@@ -13,7 +13,8 @@ from suspension_sim.vehicle import validate_vehicle_params
 
 def test_coupled_stage_over_a_pothole_equals_the_newton_euler_model_on_elevations():
     """Reference: the independent Newton-Euler coupled model (its rate columns carry the tyre
-    damping only, zero here), lsim on the elevations; rates zero."""
+    damping only, zero here), lsim on the elevations; rates zero.
+    """
     src = RoadProfileSource({'input': 'pothole', 'amplitude': 0.03, 'event_length': 0.6,
                              'speed_kmh': 40.0, 'event_track': 'left', 'duration': 3.0})
     S = np.vstack([b.samples for b in iter(src.next_block, None)])

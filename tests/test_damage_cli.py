@@ -158,7 +158,8 @@ def test_yield_reported_when_the_material_has_it(tmp_path, capsys):
 @pytest.mark.parametrize('residue', ['half', 'repeat'])
 def test_block_size_bit_identical(tmp_path, capsys, residue):
     """Everything in the JSON (damage, lives, Dirlik, cycles) is the same bits for any
-    --block-size (7, 1000, 65536), with dt from a time column."""
+    --block-size (7, 1000, 65536), with dt from a time column.
+    """
     rng = np.random.default_rng(7)
     x = np.cumsum(rng.standard_normal(20000)) * 3 + rng.standard_normal(20000) * 80
     p = write(tmp_path, {'time': np.arange(x.size) * 0.001, 'sigma': x})
@@ -233,7 +234,8 @@ SU, SF, B = 931e6, 1240e6, -0.07                  # S_u, sigma'_f [Pa], b [-]
 def knee_history(n=20000, seed=11):
     """Stress [MPa]: a small random background plus 200 large reversals whose local (x1.5)
     amplitudes (300 to 870 MPa) straddle the knee amplitude (382 MPa at 1e7 cycles), the
-    peak kept below S_u."""
+    peak kept below S_u.
+    """
     rng = np.random.default_rng(seed)
     x = 10.0 + 20.0 * rng.standard_normal(n)
     amps = rng.uniform(200.0, 580.0, 200)
@@ -247,7 +249,8 @@ def reference(x_mpa, kt, extension, knee_cycles, n_ref):
     """Damage, S_eq, S_max, knee amplitude [Pa] and margin from the `rainflow` package and
     docs/fatigue.md's formulas: Goodman with compressive means as 0 (the CLI default),
     Basquin sigma_a = sigma'_f (2N)^b, the knee sigma_e = sigma'_f (2 N_e)^b, below it no
-    damage (endurance_limit) or N = N_e (S/sigma_e)^-(2k-1) (haibach)."""
+    damage (endurance_limit) or N = N_e (S/sigma_e)^-(2k-1) (haibach).
+    """
     k = -1.0 / B
     se = SF * (2.0 * knee_cycles) ** B
 
@@ -281,7 +284,8 @@ def reference(x_mpa, kt, extension, knee_cycles, n_ref):
 def test_sn_options_and_margins_match_independent_reference(tmp_path, capsys, extension):
     """Acceptance (issue 14, item 2): damage, S_eq, S_max, knee amplitude and margin equal the
     rainflow package + the documented formulas to 1e-9, with K = 1.5 and n_ref 1e6 and 1e8,
-    on a history whose cycles straddle the knee."""
+    on a history whose cycles straddle the knee.
+    """
     x = knee_history()
     p = write(tmp_path, {'t': np.arange(x.size) * 0.001, 'sigma': x})
     kt, knee_cycles = 1.5, 1e7
@@ -371,7 +375,8 @@ def test_sn_option_errors_one_line(tmp_path, capsys, option, value, expected):
 @pytest.mark.parametrize('extension', ['none', 'endurance_limit', 'haibach'])
 def test_block_size_bit_identical_with_margins(tmp_path, capsys, extension):
     """Block sizes 1000 and 65536 give the same JSON, margins included (S_eq from the exact
-    damage sum, the largest amplitude a running maximum), on 70000 rows (two 65536 blocks)."""
+    damage sum, the largest amplitude a running maximum), on 70000 rows (two 65536 blocks).
+    """
     x = knee_history(70000, seed=5)
     p = write(tmp_path, {'t': np.arange(x.size) * 0.001, 'sigma': x})
     outs = []

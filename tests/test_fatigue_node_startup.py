@@ -32,7 +32,8 @@ def test_bad_parameter_one_line_exit_2(ros_env, param, name):
 
 def test_half_built_node_survives_context_shutdown(ros_context):
     """Deterministically what the process did by chance: the half-built node is still
-    referenced (here from the traceback) when the context shuts down and destroys it."""
+    referenced (here from the traceback) when the context shuts down and destroys it.
+    """
     import rclpy
     from rclpy.parameter import Parameter
 

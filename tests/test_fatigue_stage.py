@@ -173,7 +173,8 @@ def test_finish_repeat_and_static_failure():
 
 def test_quasi_static_check_compares_first_mode_with_the_stress_band():
     """The stress band's upper frequency is measured on the stress (99 % of its variance):
-    a 10 Hz sine load gives ~10 Hz; a plate mode at 20 Hz (< 3 x 10) is flagged, 100 Hz not."""
+    a 10 Hz sine load gives ~10 Hz; a plate mode at 20 Hz (< 3 x 10) is flagged, 100 Hz not.
+    """
     import numpy as np
 
     from fatigue_node.pipeline import FATIGUE_SCHEMA, FatigueStage
@@ -196,7 +197,8 @@ def test_quasi_static_check_compares_first_mode_with_the_stress_band():
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_tiny_blocks_equal_one_block(seed):
     """Blocks of 1, 2, 3 ... samples (the first-samples rule of the rainflow counter included):
-    the final damage and PSD of one whole block to 1e-12, the cycle counts exactly."""
+    the final damage and PSD of one whole block to 1e-12, the cycle counts exactly.
+    """
     sm, _ = model()
     F = forces(900, seed=10 + seed)
     rng = np.random.default_rng(seed)
@@ -217,7 +219,8 @@ def test_tiny_blocks_equal_one_block(seed):
 
 def test_non_finite_stress_is_refused_with_state_unchanged():
     """A stress model that returns NaN (e.g. a user's model): one clear BlockError, no state
-    change."""
+    change.
+    """
     sm, _ = model()
 
     class Bad:

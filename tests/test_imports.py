@@ -1,6 +1,7 @@
 """The project's import graph, read with ``ast`` (nothing is imported): no import cycle among
 its modules, and ``fatigue_node`` imports nothing from ``suspension_sim`` (the component's
-geometry and schema live on the ground floor, :mod:`msg_tools.geometry`)."""
+geometry and schema live on the ground floor, :mod:`msg_tools.geometry`).
+"""
 from __future__ import annotations
 
 import ast
@@ -29,7 +30,8 @@ MODULES = _modules()
 
 def _targets(module: str, path: Path, node) -> set:
     """The project modules an ``import`` / ``from ... import`` statement names (a ``from
-    package import name`` counts the submodule ``package.name`` when there is one)."""
+    package import name`` counts the submodule ``package.name`` when there is one).
+    """
     names = set()
     if isinstance(node, ast.Import):
         names = {a.name for a in node.names}
@@ -48,7 +50,8 @@ def _targets(module: str, path: Path, node) -> set:
 
 def _imports(module_level_only: bool) -> dict:
     """``{module: set of project modules it imports}``; function-level imports (inside a def)
-    too unless ``module_level_only``."""
+    too unless ``module_level_only``.
+    """
     graph = {}
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text(), filename=str(path))
@@ -127,7 +130,8 @@ def test_cycle_finder_finds_a_cycle():
 def test_no_import_cycle(module_level_only):
     """No cycle among the project's modules: at module level (what Python executes at
     import) and also counting the imports inside functions (no circle through lazy imports,
-    e.g. stress -> plate_fe -> stress)."""
+    e.g. stress -> plate_fe -> stress).
+    """
     assert _cycles(_imports(module_level_only)) == []
 
 

@@ -1,5 +1,6 @@
 """Influence-matrix CSV / NPZ round trips, a hand-written CSV (as another FE tool would export
-it), and malformed files."""
+it), and malformed files.
+"""
 from __future__ import annotations
 
 import numpy as np

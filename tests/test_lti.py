@@ -88,7 +88,7 @@ def test_defective_matrix_falls_back_to_general_path():
 
 
 def test_closed_form_first_order_step():
-    """x' = -a x + a u, u = 1 from t=0: x = 1 - exp(-a t)."""
+    """Step of x' = -a x + a u, u = 1 from t=0: x = 1 - exp(-a t)."""
     a = 7.0
     m = StateSpace([[-a]], [[a]], [[1.0]], [[0.0]])
     t = np.arange(200) * 0.005
@@ -110,7 +110,8 @@ def test_bad_input_and_state(car):
 
 def test_long_blocks_span_several_internal_segments(car):
     """Blocks longer than the fast path's internal segment (1024 samples) against lsim, and
-    splits that cut across segment boundaries."""
+    splits that cut across segment boundaries.
+    """
     n = 9000
     U = _road(n, seed=11)
     T = np.arange(n) * DT
@@ -125,10 +126,11 @@ def test_long_blocks_span_several_internal_segments(car):
 
 # -- rate inputs eliminated (issue 14) ----------------------------------------------------------
 def test_rate_input_form_is_exact_for_piecewise_linear_values():
-    """x' = A x + B0 z + B1 z', z piecewise linear through the samples, z' its slope: the FOH
+    """System x' = A x + B0 z + B1 z', z piecewise linear through the samples, z' its slope: the FOH
     recurrence of the reduced model (x = w + B1 z) against solve_ivp of the original model,
     segment by segment with z' constant in each (tight tolerances), states and outputs
-    (with the D1 z' feedthrough)."""
+    (with the D1 z' feedthrough).
+    """
     from scipy.integrate import solve_ivp
     from suspension_sim.lti import rate_input_form
     model = build_vehicle_model({'model': 'quarter_car', 'tire_damping': (800.0,) * 4})

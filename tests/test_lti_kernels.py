@@ -1,6 +1,7 @@
 """The modal block step (``FOHSimulator.step_block``: columns, out, offset, short blocks, state
 round trip) against ``scipy.signal.lsim`` (FOH) and the general recurrence, block-split
-invariance (to rounding), and the mount-force stage's block checks."""
+invariance (to rounding), and the mount-force stage's block checks.
+"""
 from __future__ import annotations
 
 import json
@@ -60,7 +61,8 @@ def test_modal_step_equals_lsim(small):
 @pytest.mark.parametrize('states', [False, True])
 def test_any_split_gives_the_same_outputs(car, states):
     """Any split of the stream into blocks: the outputs (and states) of one call, to
-    rounding (1e-12 relative)."""
+    rounding (1e-12 relative).
+    """
     U = _road(2500, seed=9)
     whole = FOHSimulator(car, DT).step_block(U, return_states=states)
     rng = np.random.default_rng(1)
@@ -78,7 +80,8 @@ def test_any_split_gives_the_same_outputs(car, states):
 def test_state_round_trip_keeps_the_bits(car):
     """get_state / JSON / set_state mid-stream continues with the bits of the uninterrupted
     stream fed the same blocks (floats survive JSON exactly), and to rounding the output of
-    one call on the whole input."""
+    one call on the whole input.
+    """
     U = _road(1500, seed=4)
     whole = FOHSimulator(car, DT).step_block(U)
     same = FOHSimulator(car, DT)
@@ -95,8 +98,9 @@ def test_state_round_trip_keeps_the_bits(car):
 
 @pytest.mark.parametrize('fast', [True, False])
 def test_short_blocks_and_first_block(small, fast):
-    """k = 0 and k = 1 blocks, and the first block (no state yet) with x0, on the modal and
-    the general path; the same as lsim."""
+    """Blocks k = 0 and k = 1 blocks, and the first block (no state yet) with x0, on the modal and
+    the general path; the same as lsim.
+    """
     U = np.random.default_rng(2).normal(size=(40, 2))
     x0 = np.array([1e-3, 0.0, 0.0, 0.0])
 
@@ -119,7 +123,8 @@ def test_short_blocks_and_first_block(small, fast):
 @pytest.mark.parametrize('fast', [True, False])
 def test_columns_out_offset(small, fast):
     """Inputs read from columns of a wider array, outputs written into a strided view with
-    a constant row added: the same as the plain call, on both paths."""
+    a constant row added: the same as the plain call, on both paths.
+    """
     rng = np.random.default_rng(8)
     S = rng.normal(size=(300, 6))
     offset = np.array([1.0, -2.0, 3.0])
@@ -183,7 +188,8 @@ def test_mount_stage_errors_name_channel_and_sample(mount_stage_and_blocks, row,
 
 def test_mount_stage_ignores_unused_channels(mount_stage_and_blocks):
     """Non-finite values in channels that do not drive the model are accepted as recorded
-    (heave and the rates; pitch and roll drive it through the tilt of gravity)."""
+    (heave and the rates; pitch and roll drive it through the tilt of gravity).
+    """
     from suspension_sim.mounts_stage import MountForceStage
     _, S, p = mount_stage_and_blocks
     st = MountForceStage(p['mount_force'], p.dt, p['vehicle_sim'])

@@ -1,5 +1,6 @@
 """Margins, damage-equivalent amplitude, verdicts: against the rainflow package and the
-documented formulas (docs/fatigue.md, "Margins and equivalent stress") written out here."""
+documented formulas (docs/fatigue.md, "Margins and equivalent stress") written out here.
+"""
 import json
 import math
 
@@ -182,7 +183,8 @@ def test_fatigue_stage_flags_extrapolation():
 
 def test_fatigue_node_diagnostics_carry_margins_and_warn(ros_context):
     """/diagnostics: the component's margins and the S-N extrapolation flag (~20 MPa cycles,
-    Basquin 'none': every cycle far below the knee, so the node WARNs and says what to do)."""
+    Basquin 'none': every cycle far below the knee, so the node WARNs and says what to do).
+    """
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from conftest import spin_until

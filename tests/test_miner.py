@@ -113,7 +113,8 @@ def test_bad_stress():
 def test_block_accounting_provisional_is_the_package_damage_of_the_prefix(method):
     """After every block, the stage's one-call accounting (closed + residue as ASTM half
     cycles) is the damage the rainflow package gives the samples so far (1e-12 relative);
-    closed alone never decreases."""
+    closed alone never decreases.
+    """
     x = stress(6000, 3, 21)
     sn = SNCurve(load_material(), method)
     m = MinerDamage(['a', 'b', 'c'], sn)
@@ -131,7 +132,8 @@ def test_block_accounting_provisional_is_the_package_damage_of_the_prefix(method
 def test_max_corrected_amplitude_any_split_and_rule(residue):
     """The largest Goodman-corrected amplitude over the counted cycles: the rainflow package
     ('half') or the project's one-shot repeated-history count ('repeat'), any block split, a
-    checkpoint in between; provisional (before finish) = final."""
+    checkpoint in between; provisional (before finish) = final.
+    """
     from fatigue_node.rainflow import extract_cycles
     x = stress(3000, 3, 7)
     sn = SNCurve(load_material('AISI1040'))

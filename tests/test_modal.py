@@ -37,7 +37,8 @@ def test_frequencies_in_usual_ranges_and_match_reference(default_modes):
 
 def test_labels_and_shapes_match_thesis_description(default_modes):
     """Thesis sec. 5.5: a pure roll mode (CG still, left and right opposite) and two
-    heave+pitch modes, one front-dominated, one rear-dominated; three dominant modes."""
+    heave+pitch modes, one front-dominated, one rear-dominated; three dominant modes.
+    """
     (modes, _), p = default_modes
     roll = modes[0]
     assert roll.label == 'roll'
@@ -63,7 +64,7 @@ def test_point_displacement_is_rigid_body_plane(default_modes):
 
 
 def test_single_dof_oscillator_closed_form():
-    """m x'' + c x' + k x = 0: f_n = sqrt(k/m)/2pi, zeta = c / (2 sqrt(k m))."""
+    """Oscillator m x'' + c x' + k x = 0: f_n = sqrt(k/m)/2pi, zeta = c / (2 sqrt(k m))."""
     mass, k, c = 4.0, 1600.0, 16.0
     A = [[0, 1], [-k / mass, -c / mass]]
     m = StateSpace(A, np.zeros((2, 1)), [[1, 0], [0, 0], [0, 0]], np.zeros((3, 1)),

@@ -1,5 +1,6 @@
 """The study's modal-displacement indicator weights each mode by its participation in the
-response (issue 14, item 6): a road that excites no roll gives roll no weight."""
+response (issue 14, item 6): a road that excites no roll gives roll no weight.
+"""
 from __future__ import annotations
 
 import numpy as np

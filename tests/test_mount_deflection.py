@@ -1,5 +1,6 @@
 """Mount-deflection monitor of the mount stage: against the component model's states and the
-static closed form; any block split; the validity flag and its WARN advice."""
+static closed form; any block split; the validity flag and its WARN advice.
+"""
 import json
 
 import numpy as np

@@ -84,7 +84,8 @@ def test_mount_modes_against_energy_derivation(seed, n_mounts):
 
 def test_symmetric_layout_closed_form():
     """Four equal mounts at (+-a, +-b, -h): heave and yaw decouple; x-pitch and y-roll pairs
-    solve 2x2 eigenproblems in closed form."""
+    solve 2x2 eigenproblems in closed form.
+    """
     a, b, h = 0.175, 0.125, 0.08
     kx, ky, kz = 6e3, 8e3, 1.75e4
     cz = 22.0

@@ -1,5 +1,6 @@
 """The mount_force node in-process: forces equal the pure stage, wrenches decimated, bad
-messages dropped and reported, the node keeps running."""
+messages dropped and reported, the node keeps running.
+"""
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -97,7 +98,8 @@ def test_node_rejects_bad_parameters(ros_context):
 
 def test_node_reports_mount_deflection_against_the_allowable(ros_context, spin):
     """/diagnostics carries the mounts' deflection (peak and 3-sigma per axis, as the stage's
-    own check computes them) and WARNs, saying what to do, above mount_max_deflection."""
+    own check computes them) and WARNs, saying what to do, above mount_max_deflection.
+    """
     overrides = [Parameter('dt', value=DT), Parameter('location', value='corner'),
                  Parameter('mount_max_deflection', value=1e-6)]   # 1 um: surely exceeded
     node = MountForceNode(context=ros_context, parameter_overrides=overrides)

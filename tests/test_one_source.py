@@ -89,7 +89,8 @@ def test_setup_installs_config_and_packages_data():
 
 def test_installed_entry_points_are_setup_py_nodes():
     """The one list is setup.py's NODES; the installed metadata is built from it (a stale
-    install, e.g. after adding a node without reinstalling, fails here)."""
+    install, e.g. after adding a node without reinstalling, fails here).
+    """
     from suspension_fatigue.executables import node_entry_points
     assert node_entry_points() == dict(sorted(_literal(REPO / 'setup.py', 'NODES').items()))
 
@@ -104,7 +105,8 @@ def test_node_entry_points_import():
 def test_graph_nodes_are_node_executables():
     """The live graph's nodes (one tuple, ``msg_tools.nodes.flow.PIPELINE_NODES``, which the
     graph runner uses) are node executables, and the source's default ``wait_for`` is the rest
-    of them."""
+    of them.
+    """
     from suspension_fatigue.executables import node_entry_points
     from suspension_sim.road import ROAD_PROFILE_SCHEMA
     graph = _literal(REPO / 'msg_tools' / 'nodes' / 'flow.py', 'PIPELINE_NODES')
@@ -116,7 +118,8 @@ def test_graph_nodes_are_node_executables():
 
 def test_graph_runner_keeps_no_copy_of_the_executables():
     """No string in graph.py names a node's entry-point module (the one-process runner
-    imports the node classes; that is code, not a list)."""
+    imports the node classes; that is code, not a list).
+    """
     tree = ast.parse((REPO / 'suspension_fatigue' / 'nodes' / 'graph.py').read_text())
     strings = {n.value for n in ast.walk(tree)
                if isinstance(n, ast.Constant) and isinstance(n.value, str)}
@@ -147,7 +150,8 @@ def test_not_installed_is_one_clear_error(monkeypatch):
 @pytest.mark.dds
 def test_node_command_comes_from_the_entry_points(tmp_path, monkeypatch):
     """Console script next to the interpreter when present, else ``module:function`` of the
-    entry point through this interpreter; an unknown executable is a GraphError."""
+    entry point through this interpreter; an unknown executable is a GraphError.
+    """
     import sys
 
     from suspension_fatigue.executables import node_entry_points
@@ -194,7 +198,8 @@ def _defaults(func):
 
 def test_code_defaults_that_repeat_a_schema_default_equal_it():
     """Library keyword defaults (a plate FE or S-N curve used without a params file) are the
-    schema's values; this test is their link to the one source."""
+    schema's values; this test is their link to the one source.
+    """
     from fatigue_node import margins, miner, plate_fe, sn
     from suspension_sim import component
     from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA

@@ -28,7 +28,8 @@ def _tree(root: Path):
 
 def _own_file(d: Path, kind: str) -> Path:
     """Give directory ``d`` a file of its own: ``notes.txt``, a ``.git/``, ``plots/notes.txt``
-    or a previous run's outputs plus ``notes.txt``."""
+    or a previous run's outputs plus ``notes.txt``.
+    """
     if kind == 'outputs+notes':                   # a previous output and a file of the user
         _fake_run_output(d)
         kind = 'notes'
@@ -326,7 +327,8 @@ def _cli_command():
 @pytest.mark.subprocess
 def test_sigkill_recover_replay_at_the_runs_location(tmp_path, ros_env, capsys):
     """A run killed with SIGKILL: its .partial directory holds params.yaml from before the
-    first sample; recover carries it; replay analyses the run's location (not the default)."""
+    first sample; recover carries it; replay analyses the run's location (not the default).
+    """
     import json
 
     from suspension_fatigue.config import load_pipeline_params

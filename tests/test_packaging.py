@@ -1,6 +1,7 @@
 """The package builds with colcon and its node executables are found the way `ros2 run` finds
 them: ``<prefix>/lib/suspension_fatigue/<exe>`` where the prefix comes from the ament index on
-``AMENT_PREFIX_PATH`` (``docs/ros2_toolchain.md``)."""
+``AMENT_PREFIX_PATH`` (``docs/ros2_toolchain.md``).
+"""
 from __future__ import annotations
 
 import importlib.util
@@ -176,7 +177,8 @@ def test_readme_ros2_run_sequence_completes_by_itself(colcon_install, ros_env, t
     """The README's recipe: colcon build, then every node started by hand in the README's
     order with `<node> --ros-args --params-file config/thesis_vehicle.yaml` (plus a short
     duration and the recorder's output directory). The source waits for the whole graph,
-    streams, and exits by itself with 0; the bag holds the whole duration."""
+    streams, and exits by itself with 0; the bag holds the whole duration.
+    """
     from rosbags.highlevel import AnyReader
 
     env = _ros2_run_env(colcon_install, ros_env)

@@ -232,7 +232,8 @@ def test_multi_process_graph_gives_the_one_process_numbers(ros_env, tmp_path):
 @pytest.mark.subprocess
 def test_multi_process_run_cli_records_the_whole_stream(ros_env, tmp_path, capsys):
     """`run --processes multi`: the recorder (its own process) has every block before the
-    runner stops the nodes, and the recorded forces replay to the live damage."""
+    runner stops the nodes, and the recorded forces replay to the live damage.
+    """
     out = tmp_path / 'bag'
     assert cli.main(['run', '--processes', 'multi', '--duration', '2', '--out', str(out),
                      '--json', '--no-progress']) == 0
@@ -264,7 +265,8 @@ def _bag_block_times(bag, topic):
 @pytest.mark.subprocess
 def test_two_concurrent_runs_do_not_see_each_other(processes, tmp_path, ros_env):
     """Two `run`s at the same time, neither told a domain (no ROS_DOMAIN_ID): each takes a
-    private one, ends with 0, gives the solo damage and records only its own blocks."""
+    private one, ends with 0, gives the solo damage and records only its own blocks.
+    """
     import os
     import subprocess
     import sys
@@ -299,7 +301,8 @@ def test_two_concurrent_runs_do_not_see_each_other(processes, tmp_path, ros_env)
 
 def test_a_foreign_graph_on_the_domain_stops_the_run(ros_env):
     """Joining a live graph's domain on purpose: the run sees the other source and stops
-    with one line."""
+    with one line.
+    """
     from rclpy.context import Context
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray

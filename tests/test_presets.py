@@ -70,7 +70,8 @@ def test_fat71_with_ec3_knee_is_eurocode_3_above_the_cut_off(fat71):
 
 def test_fat71_cycle_damage_from_ranges_matches_the_standard(fat71):
     """The rainflow cycle arrays hold RANGES: the stage's damage path (C kernel or numpy)
-    must give sum(count / N_EC3(range))."""
+    must give sum(count / N_EC3(range)).
+    """
     sn = SNCurve(fat71, mean_stress='none', extension='haibach', knee_cycles=5e6)
     ranges = np.array([120.0, 71.0, 52.0, 40.0, 30.0]) * MPA
     counts = np.array([1.0, 0.5, 1.0, 1.0, 0.5])

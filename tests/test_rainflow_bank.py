@@ -79,7 +79,8 @@ def test_random_splits_hypothesis(values, sizes):
 
 def test_provisional_half_is_each_counters_provisional():
     """The bank's provisional half cycles (all probes at once) are, probe by probe, the ones a
-    lone StreamingRainflow fed the same samples adds with ``provisional('half')``."""
+    lone StreamingRainflow fed the same samples adds with ``provisional('half')``.
+    """
     x = signals(2, n=3000)
     bank = RainflowBank(5)
     lone = [StreamingRainflow() for _ in range(5)]
@@ -123,7 +124,8 @@ def test_bad_arguments():
 
 def test_underflowed_slope_product_matches_package():
     """A slope product that underflows to -0.0 hides a reversal from the reference too; the
-    zero-range pair it leaves must be counted as the package counts it (found by hypothesis)."""
+    zero-range pair it leaves must be counted as the package counts it (found by hypothesis).
+    """
     x = np.array([0.0, -1.0, 0.0, -3.5890499126079693e-298, 0.0, -1.0, 0.0])[:, None]
     for cut in range(1, 7):
         c, o, finals = streamed(x, [0, cut, 7])

@@ -1,5 +1,6 @@
 """recorder node: in-process recording with acks and QoS adaptation; SIGKILL of a recorder
-process mid-run -> recover -> every block up to at most 1 s before the kill reads back."""
+process mid-run -> recover -> every block up to at most 1 s before the kill reads back.
+"""
 from __future__ import annotations
 
 import os
@@ -282,7 +283,8 @@ def test_sim_clock_log_times_and_viewer_topics_in_sim_time(ros_context, graph, t
                                                             spin):
     """2 s of simulation in blocks of 100 samples: the bag spans 2 s (not the ~0.1 s of wall
     time), viewer topics hold 50 Hz x 2 s = 100 messages each, log times strictly increase
-    per topic, and a live (wall-capped) viewer publisher is not what is recorded."""
+    per topic, and a live (wall-capped) viewer publisher is not what is recorded.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -363,7 +365,8 @@ def test_sim_clock_log_times_and_viewer_topics_in_sim_time(ros_context, graph, t
 def test_recorded_run_spans_the_simulated_duration(ros_env, tmp_path):
     """Acceptance: a recorded one-process run's bag_info duration is the simulated duration
     (1 %), its viewer topics hold viewer_rate_hz messages per simulated second, and log times
-    strictly increase per topic."""
+    strictly increase per topic.
+    """
     from msg_tools.bag import bag_info
     from suspension_fatigue.config import load_pipeline_params
     from suspension_fatigue.nodes.graph import run_one_process

@@ -1,5 +1,6 @@
 """A bag whose garbage decodes until a block check stops it: one line naming the bag, the topic
-and the message, with plain numbers (never ``np.float64(...)``). Issue 13 leftover."""
+and the message, with plain numbers (never ``np.float64(...)``). Issue 13 leftover.
+"""
 import numpy as np
 import pytest
 

@@ -1,5 +1,6 @@
 """replay node: raw republishing paced by recorded log times (fake wall clock), rate 0, topic
-selection, /clock modes, credit-based flow control."""
+selection, /clock modes, credit-based flow control.
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -1,6 +1,7 @@
 """Report plots readable: road PSD limited to the analysed band with the ISO 8608 class letters
 apart, mount forces one panel per mount and axis, every axis labelled with a unit; the
-``modes`` text lists every vehicle and mount mode."""
+``modes`` text lists every vehicle and mount mode.
+"""
 from __future__ import annotations
 
 import itertools

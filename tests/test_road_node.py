@@ -179,7 +179,8 @@ def _diag(name, **values):
 
 def test_source_waits_until_every_node_waited_for_has_matched(ros_context):
     """The start gate: one subscriber is not enough; every node of wait_for must report its
-    writers matched, and the source says what it still waits for."""
+    writers matched, and the source says what it still waits for.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from msg_tools.nodes.common import DIAGNOSTICS_QOS
     probe = Probe(ros_context)              # one road/profile reader (as a recorder would be)
@@ -214,7 +215,8 @@ def test_source_waits_until_every_node_waited_for_has_matched(ros_context):
 
 def test_source_stops_on_a_foreign_publisher(ros_context):
     """Another graph's vehicle_sim-like publisher on /vehicle/body_motion: the source stops
-    with one line naming it, the topic and the domain."""
+    with one line naming it, the topic and the domain.
+    """
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
     from msg_tools.nodes.common import PIPELINE_QOS
@@ -238,7 +240,8 @@ def test_source_stops_on_a_foreign_publisher(ros_context):
 
 def test_source_process_spin_ends_when_done(ros_context):
     """exit_when_done: the node's process loop returns once the duration is published and
-    acknowledged (here: no flow consumers, no gate)."""
+    acknowledged (here: no flow consumers, no gate).
+    """
     from rclpy.parameter import Parameter
     from suspension_sim.nodes.road_profile import RoadProfileNode, _spin
     node = RoadProfileNode(context=ros_context, parameter_overrides=[

@@ -23,7 +23,8 @@ def _feed(w, x, sizes):
 @pytest.mark.parametrize('P', [1, 32])
 def test_streaming_welch_equals_scipy_welch_any_split(nperseg, P):
     """scipy.signal.welch (Hann, 50 % overlap, constant detrend, density) on the whole record,
-    for one call, one-sample calls and random calls (empty ones included)."""
+    for one call, one-sample calls and random calls (empty ones included).
+    """
     rng = np.random.default_rng(nperseg + P)
     n = 6 * nperseg + 3 if P == 32 else 40 * nperseg + 5
     x = rng.standard_normal((n, P)) * 1e8 + 5e7
@@ -41,7 +42,8 @@ def test_streaming_welch_equals_scipy_welch_any_split(nperseg, P):
 
 def test_streaming_welch_independent_of_flush_batching():
     """The periodograms of each process() call are summed as one group: the PSD's bits do not
-    depend on when the batches are computed (a state read flushes early)."""
+    depend on when the batches are computed (a state read flushes early).
+    """
     x = np.random.default_rng(4).standard_normal((20000, 3)) * 1e6
 
     def run(flush_every):

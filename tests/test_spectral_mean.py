@@ -1,5 +1,6 @@
 """The spectral cross-check's Goodman correction follows the time domain's mean-stress rule,
-``compressive_mean_benefit`` included (issue 14, item 6)."""
+``compressive_mean_benefit`` included (issue 14, item 6).
+"""
 from __future__ import annotations
 
 import numpy as np

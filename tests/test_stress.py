@@ -1,5 +1,6 @@
 """StressModel and equivalent stress, checked against independent derivations (3-D principal
-stresses from numpy.linalg.eigvalsh, the 3-D von Mises formula, textbook special cases)."""
+stresses from numpy.linalg.eigvalsh, the 3-D von Mises formula, textbook special cases).
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -174,7 +175,8 @@ def test_from_validated_schemas_uses_mount_geometry():
 def test_equivalent_stress_is_the_textbook_formula_on_any_rows(method):
     """The model's equivalent stress equals the textbook formula on its tensor (1e-12), for a
     block split anywhere and for the strided force columns of a block, and keeps the +0 sign
-    rule for a zero stress."""
+    rule for a zero stress.
+    """
     m = stress_model_from_params({}, {})
     F = len(m.force_channels)
     samples = np.random.default_rng(8).standard_normal((9000, 1 + F)) * 250.0

@@ -1,5 +1,6 @@
 """Studies: plans, body-motion reuse equals full re-simulation, pool = Dask, tables, plots,
-Miner-consistent aggregation over seeds with intervals, duty cycles."""
+Miner-consistent aggregation over seeds with intervals, duty cycles.
+"""
 from __future__ import annotations
 
 import json
@@ -97,7 +98,8 @@ def test_study_bad_option_is_one_line(capsys):
 
 def test_coupled_study_is_close_to_one_way_for_a_light_component():
     """Mass ratio 0.25 %: the coupled model's life is close to the one-way model's (the
-    one-way vs coupled error is quantified in docs/mounts.md)."""
+    one-way vs coupled error is quantified in docs/mounts.md).
+    """
     p = _params(1.5)
     one_way = study.run_study(study.plan_study(p, ('cg',)), workers=1)[0]
     coupled = study.run_study(study.plan_study(p, ('cg',), coupled=True), workers=1)[0]
@@ -118,7 +120,8 @@ def _seed_rows(doc, r):
 def test_miner_aggregation_interval_and_duty_cycle(tmp_path, capsys):
     """3 seeds: life_hours = total time / total damage; the interval is the documented
     t-interval on the log damage rate and contains it; the duty cycle's combined life is
-    1 / sum(share_i * damage_rate_i)."""
+    1 / sum(share_i * damage_rate_i).
+    """
     duty = tmp_path / 'duty.yaml'
     duty.write_text('- {road_class: C, speed_kmh: 40, share: 0.3}\n'
                     '- {road_class: D, speed_kmh: 60, share: 0.7}\n')

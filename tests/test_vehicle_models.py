@@ -28,7 +28,8 @@ def _params(model, **kw):
 
 def _match_eigenvalues(bg, rf):
     """Max relative distance between the eigenvalues of the bond graph (with its zero
-    eigenvalue removed where it has one more state) and the reference."""
+    eigenvalue removed where it has one more state) and the reference.
+    """
     lb, lr = np.linalg.eigvals(bg), np.linalg.eigvals(rf)
     scale = np.abs(lr).max()
     extra = len(lb) - len(lr)
@@ -168,7 +169,8 @@ def _component_args(n=4):
 def test_component_model_static_and_rigid_limits():
     """Independent checks: (1) a stiff, light component leaves the car modes unchanged;
     (2) with a car body 3e4 times heavier, the component's vertical mode on four
-    identical mounts is sqrt(4 k / m); (3) static road lift: zero mount forces."""
+    identical mounts is sqrt(4 k / m); (3) static road lift: zero mount forces.
+    """
     p = validate_vehicle_params({})
     args = _component_args()
     m = build_full_car_with_component(p, **args)

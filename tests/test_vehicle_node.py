@@ -56,7 +56,8 @@ def test_stage_matches_lsim_and_is_split_invariant():
 def test_body_motion_alone_equals_body_motion_with_states(model):
     """process() (body outputs only, inputs read in place) gives the body motion of
     process_with_state() (the node's call) bit for bit, block after block: a replay from the
-    road then reproduces the live run's body motion exactly."""
+    road then reproduces the live run's body motion exactly.
+    """
     road = _road_block(0, 1500)
     a, b = VehicleStage({'model': model}, DT), VehicleStage({'model': model}, DT)
     for lo, hi in ((0, 1), (1, 700), (700, 1500)):

@@ -83,7 +83,8 @@ def test_thesis_steps_with_the_table_3_1_vehicle_and_seat():
 def test_random_road_class_c_equals_the_elevation_driven_reference():
     """30 s of class C at 50 km/h (correlated tracks). Both models start at rest with zero
     deflections, so the elevations are faded in over the first second (the road is then a
-    road the vehicle can start from at rest)."""
+    road the vehicle can start from at rest).
+    """
     samples = _road({'input': 'random', 'road_class': 'C', 'speed_kmh': 50.0}, 30.0)
     samples[:, 1:] *= np.clip(samples[:, :1] / 1.0, 0.0, 1.0)
     _check_body_motion(samples, {'model': 'full_car'})
@@ -159,7 +160,8 @@ def test_tyre_pull_is_block_invariant_and_restored():
 
 def test_tyre_pull_counts_the_tyre_damping_force():
     """With tyre damping the total force includes c_t (z' - v_u), z' the hold's slope:
-    the count from process() equals one from the states and the slope."""
+    the count from process() equals one from the states and the slope.
+    """
     vp = {'tire_damping': (500.0,) * 4}
     samples = _road(EVENTS['pothole'], 3.0)
     stage = VehicleStage(vp, 1e-3)

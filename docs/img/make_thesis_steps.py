@@ -30,7 +30,8 @@ def response(vehicle=None, duration=12.0):
 
 def settling_time(t, y, t0, t1, band=0.02):
     """First time after ``t0`` from which ``y`` stays within ``band`` of its swing
-    (max |y - y(t1)| over [t0, t1]) around its value at ``t1``, until ``t1``."""
+    (max |y - y(t1)| over [t0, t1]) around its value at ``t1``, until ``t1``.
+    """
     sel = (t >= t0) & (t <= t1)
     tt, yy = t[sel], y[sel]
     final = yy[-1]

@@ -301,7 +301,8 @@ class Recorder(Node):
     def _write_viewer(self, topic: str, source: str, data: bytes, wall_ns: int,
                       publish_ns: int) -> None:
         """Write the viewer messages of one body-motion or mount-force block (module
-        docstring): the rows one per 1 / viewer_rate_hz s of simulation time."""
+        docstring): the rows one per 1 / viewer_rate_hz s of simulation time.
+        """
         try:
             msg = decode_float64_multi_array(data)
             dims = msg.layout.dim

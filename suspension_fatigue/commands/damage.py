@@ -80,7 +80,8 @@ def check_sn_options(sn_extension=_DEFAULTS['sn_extension'],
                      stress_concentration=_DEFAULTS['stress_concentration'],
                      n_ref=_DEFAULTS['n_ref']) -> dict:
     """The S-N options checked against the fatigue node's ranges (FATIGUE_SCHEMA), or a
-    ParameterError naming the option (``--knee-cycles``...)."""
+    ParameterError naming the option (``--knee-cycles``...).
+    """
     given = {'sn_extension': sn_extension, 'knee_cycles': knee_cycles,
              'stress_concentration': stress_concentration, 'n_ref': n_ref}
     return {k: FATIGUE_SCHEMA[k].check(opt, given[k]) for k, opt in SN_OPTIONS.items()}
@@ -265,7 +266,8 @@ class StressCSV:
 
     def _read(self, n: Optional[int]):
         """The next row (``n`` None; None at the end) or the next ``n`` rows (a list), with
-        undecodable bytes and CSV syntax errors as one line naming the line."""
+        undecodable bytes and CSV syntax errors as one line naming the line.
+        """
         try:
             if n is None:
                 return next(self._reader, None)
@@ -291,7 +293,8 @@ class StressCSV:
 
     def blocks(self, block_size: int) -> Iterator[Tuple[int, np.ndarray, Optional[np.ndarray]]]:
         """Yield ``(first line number, stress [MPa], time [s] or None)`` per block of at most
-        ``block_size`` rows; raise InputFileError naming the line of a bad row."""
+        ``block_size`` rows; raise InputFileError naming the line of a bad row.
+        """
         ncol = len(self.header)
         blank_line = None                  # first of the blank lines seen after the last row
         any_row = False
@@ -436,7 +439,8 @@ class DamageAnalysis:
     def add(self, stress_mpa: np.ndarray, t: Optional[np.ndarray] = None,
             first_line: Optional[int] = None) -> None:
         """Add the next samples (stress [MPa], before the stress concentration; their time
-        [s] when dt comes from it)."""
+        [s] when dt comes from it).
+        """
         s_mpa = np.asarray(stress_mpa, dtype=float)
         if self.kt != 1.0:
             s_mpa = self.kt * s_mpa                 # the local stress
@@ -628,7 +632,8 @@ def analyse(stress_mpa, dt, block_size=65536, material=DEFAULT_MATERIAL,
             mean_stress='goodman', residue='half', keep_cycles=True, **sn_options) -> dict:
     """Damage, cycles and lives of a stress history (MPa, an array) sampled every ``dt`` s;
     ``sn_options``: ``sn_extension``, ``knee_cycles``, ``stress_concentration``, ``n_ref``
-    (:class:`DamageAnalysis`)."""
+    (:class:`DamageAnalysis`).
+    """
     _check_block_size(block_size)
     if not (dt is not None and math.isfinite(dt) and dt > 0):
         raise ParameterError('--dt', 'a positive time step in s', dt)
@@ -667,7 +672,8 @@ def _num(x, unit='') -> str:
 
 def margin_lines(out: dict) -> List[str]:
     """The S-N curve, ``S_eq``, the largest amplitude, the margin and the verdict in words
-    (text output; no ``None``, no bare ``inf``)."""
+    (text output; no ``None``, no bare ``inf``).
+    """
     ext = {'none': 'Basquin extrapolated below it', 'endurance_limit':
            'no damage below it (endurance limit)',
            'haibach': "Haibach's slope 2k-1 below it"}[out['sn_extension']]

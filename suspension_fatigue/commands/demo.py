@@ -165,7 +165,8 @@ def _flag_cell(name: str, row: Dict[str, Any]) -> str:
 def life_table(table: Sequence[Dict[str, Any]], sn,
                thesis_hours: Optional[Dict[str, float]] = None) -> List[str]:
     """Markdown lines: one row per location (life, interval, km, S_eq, S_max, margin,
-    verdict, flags; with ``thesis_hours`` the thesis' Table 5-2 life too)."""
+    verdict, flags; with ``thesis_hours`` the thesis' Table 5-2 life too).
+    """
     from suspension_fatigue.study import CI_LEVEL, format_ci, readable, readable_life
     rows = {r['placement']: r for r in table}
     heads = ['location', 'life [h]', f'{CI_LEVEL * 100:g} % interval [h]', 'life [km]',
@@ -193,7 +194,8 @@ def life_table(table: Sequence[Dict[str, Any]], sn,
 
 def warn_lines(table: Sequence[Dict[str, Any]]) -> List[str]:
     """The validity flags that WARN, in words: one line per flag, naming the locations it
-    warns at, with the advice of the first of them (the others' values are in the table)."""
+    warns at, with the advice of the first of them (the others' values are in the table).
+    """
     seen: Dict[str, List[tuple]] = {}
     rows = {r['placement']: r for r in table}
     present = [loc for loc in LOCATIONS if loc in rows]
@@ -217,7 +219,8 @@ def warn_lines(table: Sequence[Dict[str, Any]]) -> List[str]:
 
 def slope_at(sn, amplitude: float) -> float:
     """The S-N curve's exponent ``-d ln N / d ln S`` at ``amplitude`` [Pa]: ``k = -1/b`` on
-    the Basquin branch, ``2k - 1`` below the knee under ``'haibach'``."""
+    the Basquin branch, ``2k - 1`` below the knee under ``'haibach'``.
+    """
     if sn.extension == 'haibach' and amplitude < sn.knee_amplitude:
         return 2.0 * sn.k - 1.0
     return sn.k
@@ -333,7 +336,8 @@ def interval_note(plan, seeds: int, duration: float, wall: float) -> str:
 
 def plot_life_per_location(results: Sequence[Dict[str, Any]], path: Path) -> Path:
     """One panel per scenario: life per location (log scale) with its interval as error
-    bars; the thesis' Table 5-2 as markers on the thesis panel."""
+    bars; the thesis' Table 5-2 as markers on the thesis panel.
+    """
     import numpy as np
 
     from suspension_fatigue.study import CI_LEVEL, THESIS_TABLE_5_2_HOURS, readable_life

@@ -26,7 +26,8 @@ def add_arguments(parser) -> None:
 
 def _component_modes(tree):
     """``suspension_sim.component.component_modes(tree)`` if a component is configured and
-    that function exists (the mounts issue provides it); else None."""
+    that function exists (the mounts issue provides it); else None.
+    """
     if not tree.get('mount_force'):
         return None
     try:

@@ -10,7 +10,8 @@ NAME.partial-PID: NAME.recovered), or --out DIR (a new or empty directory). The 
 never deleted. --in-place repairs the bag in its own directory instead and keeps the original
 file as <file>.mcap.orig (and metadata.yaml as metadata.yaml.orig).
 
-examples:
+Examples
+--------
   suspension-fatigue recover runs/corner.partial-4242      # -> runs/corner.recovered
   suspension-fatigue recover crashed_bag --out fixed_bag
   suspension-fatigue recover crashed_bag --in-place        # keeps crashed_bag_0.mcap.orig

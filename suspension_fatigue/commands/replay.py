@@ -6,7 +6,8 @@ exactly; a bag without params.yaml is refused unless --params is given. Change t
 (``--params``, ``--set``, ``--location``) to re-analyse the recorded stream, e.g. another
 mounting location or other mounts on the recorded body motion.
 
-examples:
+Examples
+--------
   suspension-fatigue replay run_out                       # reproduce the live damage
   suspension-fatigue replay run_out --location center     # another location, same road
   suspension-fatigue replay run_out --from mount_forces --set fatigue.mean_stress=gerber

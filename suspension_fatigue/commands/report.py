@@ -1,7 +1,8 @@
 """Plots of a recorded run: road and its PSD against the ISO 8608 classes, body motion, mount
 forces, stress at the worst probe, damage over time and the rainflow matrix (PNG).
 
-example:
+Example
+-------
   suspension-fatigue report run_out --out run_out/plots
 """
 from __future__ import annotations

@@ -196,7 +196,8 @@ def plot(path: str, src, t, z: dict) -> None:
 
 def output_file(option: str, path) -> Path:
     """``path`` as a file to write: not a directory, in an existing directory; else a
-    ParameterError naming ``option`` (checked before any work is done)."""
+    ParameterError naming ``option`` (checked before any work is done).
+    """
     p = Path(path)
     if p.is_dir():
         raise ParameterError(option, 'a file path, not a directory', str(p))

@@ -11,7 +11,8 @@ leaves DIR.partial-PID for `suspension-fatigue recover`. Each run takes a privat
 (--domain-id to choose one). Discovery is localhost-only unless ROS_AUTOMATIC_DISCOVERY_RANGE
 is set.
 
-example:
+Example
+-------
   suspension-fatigue run --duration 30 --location corner --out runs/corner --plot
 """
 from __future__ import annotations
@@ -127,7 +128,8 @@ def preflight(params) -> None:
     """Build every stage offline from ``params`` (the nodes build the same objects): a
     parameter a stage rejects (an unknown material, an impossible mount layout) is rejected
     here, before an output directory or a node exists. The model caches it fills are the ones
-    the nodes then reuse in this process."""
+    the nodes then reuse in this process.
+    """
     from suspension_fatigue.pipeline import OfflinePipeline
     OfflinePipeline(params, start='road')
 
@@ -212,7 +214,8 @@ def run(args) -> int:
 def _summary_from_bag_or_damage(params, out: Path, result: dict) -> dict:
     """Multi-process run: the summary comes from the recorded road replayed offline through
     every stage (the same numbers as the live nodes, and the vehicle's and mounts' validity
-    checks that the fatigue node alone cannot see), with the live final damage attached."""
+    checks that the fatigue node alone cannot see), with the live final damage attached.
+    """
     from suspension_fatigue.replay import replay_bag
     summary = replay_bag(out, params, start='road').summary
     summary['live_final_damage'] = result['final_damage']

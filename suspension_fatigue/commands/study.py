@@ -8,7 +8,8 @@ DIR/study.json, DIR/study.md (life per configuration with its scatter over seeds
 best and worst placement of each scenario. DIR is written as DIR.partial-PID beside it and
 moved into place at the end.
 
-examples:
+Examples
+--------
   suspension-fatigue study --seeds 3 --duration 60 --plot
   suspension-fatigue study --grid 9,5 --speeds-kmh 30,60,90 --road-classes C,D --out sweep
   suspension-fatigue study --mounts mounts.yaml --dask tcp://scheduler:8786
@@ -114,7 +115,8 @@ def run(args) -> int:
 def best_and_worst(table):
     """Per (road class, speed, mounts): the placements with the longest and the shortest
     life (the Miner-consistent ``life_hours`` over seeds), over the grid points (when there
-    is a grid) and over every placement."""
+    is a grid) and over every placement.
+    """
     groups = {}
     for r in table:
         groups.setdefault((r['road_class'], r['speed_kmh'], r['mount']), []).append(r)

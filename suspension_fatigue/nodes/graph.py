@@ -48,7 +48,7 @@ class GraphError(SuspensionFatigueError, RuntimeError):
 
 
 def parameter_overrides(section: Dict) -> List[Parameter]:
-    """rclpy Parameters for a validated section (tuples as lists; empty arrays left out)."""
+    """Return rclpy Parameters for a validated section (tuples as lists; empty arrays left out)."""
     out = []
     for key, value in section.items():
         if isinstance(value, tuple):

@@ -148,7 +148,8 @@ class BondGraph:
 
     def output_terms(self, name: str, terms: Sequence[Tuple], unit: str = '') -> None:
         """Output a linear combination. Each term is one of ``('e'|'f', element, port, coef)``,
-        ``('x', state_name, coef)`` or ``('u', input_name, coef)``."""
+        ``('x', state_name, coef)`` or ``('u', input_name, coef)``.
+        """
         if any(o.name == name for o in self.outputs):
             raise ModelError(f'{self.name}: duplicate output name {name!r}')
         out = []

@@ -290,7 +290,8 @@ def _time_msg(t: float) -> Time:
 
 def _spin(node: RoadProfileNode) -> None:
     """Spin until shut down, or (``exit_when_done``) until the whole duration is acknowledged;
-    raise the node's foreign-graph error, if any."""
+    raise the node's foreign-graph error, if any.
+    """
     from msg_tools.nodes.main import spin_until
     exit_when_done = node.params['exit_when_done']
     spin_until(node, lambda: node.error is not None or (exit_when_done and node.done))
