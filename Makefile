@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast venv bench clean
+.PHONY: demo test test-fast lint venv bench clean
 
 venv: $(STAMP)
 
@@ -28,7 +28,11 @@ test: $(STAMP)
 # `make test` stays the whole suite (CI). Tiers: tests/conftest.py and docs/architecture.md.
 test-fast: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q \
-		-m "not dds and not subprocess and not build and not slow" tests
+		-m "not dds and not subprocess and not build and not slow and not linter" tests
+
+# ament_flake8 and ament_pep257 as the ament_python template's tests run them (also in make test).
+lint: $(STAMP)
+	$(PY) -m pytest -q -m linter tests
 
 bench: $(STAMP)
 	@for b in bench/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -30,6 +30,7 @@ from .outdir import OutputDir, final_name
 
 __all__ = ['RecoveryReport', 'recover_bag']
 
+
 @dataclass
 class RecoveryReport:
     """What :func:`recover_bag` found and wrote.

@@ -275,7 +275,7 @@ def _qos_yaml_text(profiles: Sequence[Mapping[str, Any]]) -> str:
     if not profiles:
         return ''
     return yaml.dump([dict(p) for p in profiles], Dumper=_YAML_DUMPER, sort_keys=False,
-                          default_flow_style=False).strip()
+                     default_flow_style=False).strip()
 
 
 def _parse_qos_yaml(text: str) -> List[Dict[str, Any]]:
@@ -501,11 +501,9 @@ class BagWriter:
         self.close()
 
 
-
 # --------------------------------------------------------------------------------------------
 # Recording configuration (the recorder's parameter schema)
 # --------------------------------------------------------------------------------------------
-
 F64_BLOCK = 'std_msgs/msg/Float64MultiArray'
 
 #: Every topic of docs/architecture.md with its type, as (name, type). Relative names resolve

@@ -47,8 +47,8 @@ MOUNT_FORCE_SCHEMA = ParamSchema(NODE, (
           'thickness', 'kg', min=0.0, max=1e5),
     Param('component_inertia', (0.0, 0.0, 0.0), '[Ixx, Iyy, Izz] about the component CG; all 0 '
           '= uniform plate of component_mass', 'kg m^2', length=3, min=0.0, max=1e5),
-    Param('component_density', PLATE_DENSITY, 'plate material density (used when component_mass is '
-          '0, and by the plate FE)', 'kg/m^3', min=0.0, max=1e5, min_exclusive=True),
+    Param('component_density', PLATE_DENSITY, 'plate material density (used when component_mass '
+          'is 0, and by the plate FE)', 'kg/m^3', min=0.0, max=1e5, min_exclusive=True),
     Param('component_footprint', PLATE_FOOTPRINT, '[length (x), width (y)] of the component '
           'plate', 'm', length=2, min=0.0, max=10.0, min_exclusive=True),
     Param('component_thickness', PLATE_THICKNESS, 'plate thickness', 'm', min=0.0, max=1.0,
@@ -58,10 +58,10 @@ MOUNT_FORCE_SCHEMA = ParamSchema(NODE, (
     Param('mount_positions', (), 'flattened x, y, z per mount relative to the component CG; '
           'empty = the footprint corners inset by mount_inset, at the plate bottom face (z = '
           '-thickness/2), ordered fl, fr, rl, rr', 'm', element=float, min=-10.0, max=10.0),
-    Param('mount_inset', MOUNT_INSET, 'default mounts: distance of the mount centre from the plate '
-          'edges', 'm', min=0.0, max=5.0),
-    Param('mount_stiffness', MOUNT_STIFFNESS, '[kx, ky, kz] of every mount, or 3 per mount (rubber '
-          'pad, K_pad of eq. 3.2)', 'N/m', element=float, min=0.0, max=1e10),
+    Param('mount_inset', MOUNT_INSET, 'default mounts: distance of the mount centre from the '
+          'plate edges', 'm', min=0.0, max=5.0),
+    Param('mount_stiffness', MOUNT_STIFFNESS, '[kx, ky, kz] of every mount, or 3 per mount '
+          '(rubber pad, K_pad of eq. 3.2)', 'N/m', element=float, min=0.0, max=1e10),
     Param('mount_damping', MOUNT_DAMPING, '[cx, cy, cz] of every mount, or 3 per mount (R_pad of '
           'eq. 3.1)', 'N s/m', element=float, min=0.0, max=1e8),
     Param('mount_bolt_stiffness', (0.0, 0.0, 0.0), 'bolt stiffness in parallel with the pad '

@@ -1,4 +1,4 @@
-"""The mounted component: a rigid body on N anti-vibration mounts, base-excited by the vehicle body.
+"""The mounted component: a rigid body on N anti-vibration mounts, base-excited by the body.
 
 Thesis sections 3.6 (component on four anti-vibration mounts, eqs. 3.1-3.2), 5.2 (mounting
 locations) and 5.3.8 (10 mm bolts, 15 mm bolt heads). Pure numpy/scipy (no rclpy).
@@ -42,7 +42,7 @@ in the body frame: ``m g (pitch, -roll, 0)`` on the component's CG (linearized; 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 import scipy.linalg
@@ -564,7 +564,7 @@ def mount_modes(cp: ComponentParams) -> List[Dict[str, Any]]:
         frac = frac / frac.sum()
         lam_i = eig[i] if eig[i] is not None else complex(-damp[i] * omega[i], 0.0)
         disp = {m: (point_matrix(p) @ phi).tolist() for m, p in zip(cp.mount_names,
-                                                                     cp.mount_offsets)}
+                                                                    cp.mount_offsets)}
         modes.append({
             'frequency_hz': float(omega[i] / (2 * np.pi)),
             'damped_frequency_hz': float(abs(lam_i.imag) / (2 * np.pi)),
@@ -584,7 +584,8 @@ def component_modes(params_tree: Mapping[str, Mapping[str, Any]]) -> List[Dict[s
     """Mount modes of the component configured in a params tree ``{node_name: section}``.
 
     Uses the ``mount_force`` section and, if present, ``vehicle_sim`` (front axle of the body
-    outline), each with the ``**`` wildcard section overlaid. Called by ``suspension-fatigue modes`` when a ``mount_force`` section exists.
+    outline), each with the ``**`` wildcard section overlaid. Called by
+    ``suspension-fatigue modes`` when a ``mount_force`` section exists.
     """
     if NODE not in params_tree:
         raise ParameterError(NODE, 'a mount_force section in the params file', 'none')

@@ -3,7 +3,8 @@
 For ``x' = A x`` the modes are the eigenpairs ``(lambda, v)`` of ``A``; a complex pair gives
 the real motion ``x(t) = 2 e^(sigma t) Re(v e^(j omega t))`` (thesis eq. 5.7). For each pair:
 
-* natural frequency ``f_n = |lambda| / (2 pi)`` [Hz] (undamped), damped ``f_d = Im(lambda)/(2 pi)``,
+* natural frequency ``f_n = |lambda| / (2 pi)`` [Hz] (undamped), damped
+  ``f_d = Im(lambda)/(2 pi)``,
 * damping ratio ``zeta = -Re(lambda) / |lambda|``,
 * the shape at body points: the body displacement ``heave - x pitch + y roll`` [m] of the
   eigenvector (free vibration: road elevation zero), phase-aligned so that the largest body

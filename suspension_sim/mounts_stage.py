@@ -59,7 +59,8 @@ class MountForceStage:
     STATE_VERSION = 2
     input_channels = BODY_MOTION_CHANNELS
 
-    def __init__(self, mount_params, dt: float, vehicle_params: Optional[Mapping[str, Any]] = None):
+    def __init__(self, mount_params, dt: float,
+                 vehicle_params: Optional[Mapping[str, Any]] = None):
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not np.isfinite(dt) \
                 or dt <= 0:
             raise ParameterError('mount_force.dt', 'a positive finite time step in s', dt)

@@ -120,6 +120,7 @@ def pytest_runtest_makereport(item, call):
 def pytest_make_collect_report(collector):
     return _project_import_skip_fails((yield))
 
+
 @pytest.fixture
 def ros_env(tmp_path, monkeypatch):
     """Environment for anything ROS: own domain id, own log dir, localhost-only discovery.

@@ -103,7 +103,7 @@ def test_definition_layout_like_rosbag2():
     sep = '\n' + '=' * 80 + '\nMSG: '
     parts = text.split(sep)
     assert [p.split('\n', 1)[0] for p in parts[1:]] == ['std_msgs/MultiArrayDimension',
-                                                         'std_msgs/MultiArrayLayout']
+                                                        'std_msgs/MultiArrayLayout']
     assert 'float64[]' in parts[0]
 
 

@@ -94,7 +94,8 @@ def test_quasi_static_inertial_force_and_moment():
     a_c = np.array([0.0, 0.0, a_heave]) + np.cross(alpha, cp.cg)
     m_force = cp.mass * a_c
     m_moment = cp.inertia @ alpha
-    np.testing.assert_allclose(F.sum(axis=0), m_force, rtol=1e-9, atol=1e-9 * np.abs(m_force).max())
+    np.testing.assert_allclose(F.sum(axis=0), m_force, rtol=1e-9,
+                               atol=1e-9 * np.abs(m_force).max())
     moment = np.cross(cp.mount_offsets, F).sum(axis=0)
     np.testing.assert_allclose(moment, m_moment, rtol=1e-9, atol=1e-9 * np.abs(m_moment).max())
     # the DC gain of the model gives the same

@@ -15,7 +15,7 @@ CH = ('fx_fl', 'fy_fl', 'fz_fl')
 def _matrix():
     rng = np.random.default_rng(5)
     return rng.normal(scale=1e4, size=(2, 3, 3)), ('p_top', 'p_bot'), np.array([[0.1, 0.2],
-                                                                              [0.1, 0.2]])
+                                                                                [0.1, 0.2]])
 
 
 @pytest.mark.parametrize('suffix', ['.csv', '.npz'])

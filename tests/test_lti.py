@@ -126,7 +126,7 @@ def test_long_blocks_span_several_internal_segments(car):
 
 # -- rate inputs eliminated (issue 14) ----------------------------------------------------------
 def test_rate_input_form_is_exact_for_piecewise_linear_values():
-    """System x' = A x + B0 z + B1 z', z piecewise linear through the samples, z' its slope: the FOH
+    """System x' = A x + B0 z + B1 z', z piecewise linear through the samples, z' its slope: FOH
     recurrence of the reduced model (x = w + B1 z) against solve_ivp of the original model,
     segment by segment with z' constant in each (tight tolerances), states and outputs
     (with the D1 z' feedthrough).

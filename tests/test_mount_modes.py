@@ -95,9 +95,9 @@ def test_symmetric_layout_closed_form():
     m, Ixx, Iyy, Izz = cp.mass, cp.inertia[0, 0], cp.inertia[1, 1], cp.inertia[2, 2]
     w2 = [4 * kz / m, 4 * (kx * b * b + ky * a * a) / Izz]
 
-    def pair(k_t, k_r, k_c, I):
-        # [k_t, k_c; k_c, k_r] v = w^2 [m, 0; 0, I] v
-        A, B, C = m * I, -(k_t * I + k_r * m), k_t * k_r - k_c ** 2
+    def pair(k_t, k_r, k_c, inertia):
+        # [k_t, k_c; k_c, k_r] v = w^2 [m, 0; 0, inertia] v
+        A, B, C = m * inertia, -(k_t * inertia + k_r * m), k_t * k_r - k_c ** 2
         disc = np.sqrt(B * B - 4 * A * C)
         return [(-B - disc) / (2 * A), (-B + disc) / (2 * A)]
     w2 += pair(4 * kx, 4 * kx * h * h + 4 * kz * a * a, -4 * kx * h, Iyy)   # x-pitch
@@ -118,7 +118,7 @@ def test_symmetric_layout_closed_form():
 
 def test_default_modes_labels_and_params_tree():
     modes = component_modes({'mount_force': {}, 'vehicle_sim': {'corner_x': [1.15] * 2 +
-                                                                 [-1.65] * 2}})
+                                                                [-1.65] * 2}})
     assert len(modes) == 6
     assert {md['label'] for md in modes} == {'mount x', 'mount y', 'mount z', 'mount roll',
                                              'mount pitch', 'mount yaw'}

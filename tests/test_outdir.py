@@ -170,7 +170,7 @@ def test_commit_new_empty_and_replace(tmp_path):
 def test_commit_rechecks_a_target_changed_during_the_run(tmp_path):
     _fake_run_output(tmp_path / 'a')
     out = OutputDir(tmp_path / 'a', overwrite=True)
-    with out as staging:
+    with out:
         (tmp_path / 'a' / 'notes.txt').write_text('added while running')
         with pytest.raises(OutputDirError, match='changed during the run'):
             out.commit()

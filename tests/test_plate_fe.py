@@ -79,12 +79,13 @@ def test_cantilever_strip_vs_beam_theory(nu):
     fixed = [3 * k + d for k in root for d in range(3)]
     f, tip = _edge_load(plate, L, P, 3, 0)
     sol = plate.solve(None, f, (), fixed)
-    I = b * t ** 3 / 12
+    second_moment = b * t ** 3 / 12
     delta = sol.u_bending[3 * tip, 0].mean()
-    assert abs(delta / (P * L ** 3 / (3 * E * I)) - 1) < 0.02      # measured -1.0 % (nu 0.3)
+    # measured -1.0 % (nu 0.3)
+    assert abs(delta / (P * L ** 3 / (3 * E * second_moment)) - 1) < 0.02
     # bending stress at mid-span, top surface in compression (hogging under an upward load)
     s_top = plate.surface_stress([[L / 2, 0.0]], sol)[0, 0, 0, 0]
-    assert abs(s_top / (-P * (L / 2) * (t / 2) / I) - 1) < 0.02
+    assert abs(s_top / (-P * (L / 2) * (t / 2) / second_moment) - 1) < 0.02
 
 
 def test_in_plane_tension_free_plate_equals_F_over_A():

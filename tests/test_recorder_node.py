@@ -280,7 +280,7 @@ BODY_CHANNELS = ('t', 'heave', 'pitch', 'roll', 'heave_rate', 'pitch_rate', 'rol
 
 
 def test_sim_clock_log_times_and_viewer_topics_in_sim_time(ros_context, graph, tmp_path,
-                                                            spin):
+                                                           spin):
     """2 s of simulation in blocks of 100 samples: the bag spans 2 s (not the ~0.1 s of wall
     time), viewer topics hold 50 Hz x 2 s = 100 messages each, log times strictly increase
     per topic, and a live (wall-capped) viewer publisher is not what is recorded.

@@ -87,7 +87,8 @@ def test_isotropic_coherence_against_2d_integral(w):
     b = 1.0
 
     def cross(n, lag):
-        f = lambda m: (n * n + m * m) ** (-(w + 1) / 2)
+        def f(m):
+            return (n * n + m * m) ** (-(w + 1) / 2)
         if lag == 0:
             return integrate.quad(f, 0, np.inf)[0]
         return integrate.quad(f, 0, np.inf, weight='cos', wvar=2 * math.pi * lag)[0]

@@ -30,7 +30,8 @@ def test_aisi1040_matches_thesis_table_5_1(aisi):
 
 def test_basquin_life(aisi):
     sn = SNCurve(aisi, 'none')
-    # sigma_a = 1240 MPa (2N)^-0.07 at N = 1e6 cycles: 1240 * 2e6**-0.07 = 449.1 MPa (exp(-0.07 ln 2e6) = 0.36218)
+    # sigma_a = 1240 MPa (2N)^-0.07 at N = 1e6 cycles: 1240 * 2e6**-0.07 = 449.1 MPa
+    # (exp(-0.07 ln 2e6) = 0.36218)
     sa = 1240 * MPA * (2e6) ** -0.07
     assert sa / MPA == pytest.approx(449.11, abs=0.01)
     assert sn.cycles_to_failure(sa) == pytest.approx(1e6, rel=1e-12)

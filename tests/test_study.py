@@ -153,7 +153,7 @@ def test_miner_aggregation_interval_and_duty_cycle(tmp_path, capsys):
             SF * (2 * NE) ** B / max(s['max_amplitude_mpa'] * 1e6 for s in seeds), rel=1e-12)
         assert isinstance(r['verdict'], str) and r['verdict']
         assert set(r['validity']['sn_extrapolation']) == {'value', 'threshold', 'ok',
-                                                           'advice'}
+                                                          'advice'}
         if all('tyre_pull_fraction' in s for s in seeds):
             assert set(r['tyre_pull_fraction']) == set(seeds[0]['tyre_pull_fraction'])
         rate[(r['road_class'], r['speed_kmh'], r['placement'])] = D.sum() / T.sum()

@@ -139,6 +139,7 @@ def test_node_publishes_body_motion_state_odometry_and_reports_gaps(ros_context,
         spin(ex, lambda: len(got['odom']) >= 3)
         assert got['odom'][0].child_frame_id == 'body'
         assert got['odom'][1].pose.pose.position.z == pytest.approx(b0.column('heave')[100])
+
         def warned():
             return [s.message for d in got['diag'] for s in d.status
                     if s.name == 'vehicle_sim' and s.level != b'\x00']

@@ -182,6 +182,7 @@ def graph_publishers(nodes: Iterable[str]) -> Dict[str, Dict[str, int]]:
     return {topic: {n: k for n, k in owners.items() if n in present}
             for topic, owners in PIPELINE_PUBLISHERS.items()}
 
+
 #: Acks: reliable, depth 64 (see module docstring).
 ACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
                      reliability=ReliabilityPolicy.RELIABLE)

@@ -66,7 +66,6 @@ import importlib
 from pathlib import Path
 from typing import Callable, Dict, List, Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -419,7 +418,10 @@ class Recorder(Node):
 
 
 def main(args=None):
-    """Run the ``recorder`` node (``ros2 run suspension_fatigue recorder``); returns the exit code."""
+    """Run the ``recorder`` node (``ros2 run suspension_fatigue recorder``).
+
+    Returns the exit code.
+    """
     from msg_tools.nodes.main import run_node
     return run_node(Recorder, 'recorder', args)
 

@@ -111,7 +111,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--stress-concentration', type=float,
                         default=_DEFAULTS['stress_concentration'], metavar='K',
                         help='stress-concentration factor: the local history is K times the '
-                             f"CSV's, 1 <= K <= 20 (default {_DEFAULTS['stress_concentration']:g})")
+                             "CSV's, 1 <= K <= 20 "
+                             f"(default {_DEFAULTS['stress_concentration']:g})")
     parser.add_argument('--n-ref', type=float, default=_DEFAULTS['n_ref'], metavar='N',
                         help='reference cycles of the damage-equivalent amplitude S_eq, '
                              f"0 < N <= 1e30 (default {_DEFAULTS['n_ref']:g})")

@@ -107,9 +107,9 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
 
 
 def _run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable] = None,
-                    stall_timeout: float = 30.0, record: bool = True,
-                    executor_kind: str = 'events', road_source=None,
-                    domain_id: int = 0) -> Dict:
+                     stall_timeout: float = 30.0, record: bool = True,
+                     executor_kind: str = 'events', road_source=None,
+                     domain_id: int = 0) -> Dict:
     """Run the graph in this process; return the fatigue stage's summary (dict).
 
     Parameters
@@ -157,7 +157,7 @@ def _run_one_process(params, out_dir: Optional[Path], progress: Optional[Callabl
             if kind == 'events':
                 rec_params['message_info'] = False
             nodes.append(Recorder(context=ctx,
-                                      parameter_overrides=parameter_overrides(rec_params)))
+                                  parameter_overrides=parameter_overrides(rec_params)))
         fatigue = FatigueNode(context=ctx,
                               parameter_overrides=parameter_overrides(params['fatigue']),
                               mount_params=params['mount_force'])

@@ -54,7 +54,6 @@ import sys
 from typing import Any, Mapping, Optional
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -63,7 +62,7 @@ from std_msgs.msg import Float64MultiArray
 from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
 from msg_tools.errors import SuspensionFatigueError
-from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
+from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS,
                                     PIPELINE_QOS, VIEWER_QOS, StreamHealth,
                                     StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
@@ -179,7 +178,10 @@ class MountForceNode(StreamNodeMixin, Node):
 
 
 def main(args=None):
-    """Run the ``mount_force`` node (``ros2 run suspension_fatigue mount_force``); returns the exit code."""
+    """Run the ``mount_force`` node (``ros2 run suspension_fatigue mount_force``).
+
+    Returns the exit code.
+    """
     from msg_tools.nodes.main import run_node
     return run_node(MountForceNode, 'mount_force', args)
 
