@@ -34,8 +34,10 @@ test-fast: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m pytest -q -m linter tests
 
+# Runs every bench script side by side with its peer and regenerates docs/performance.md from
+# their output (bench/report.py; meaningful on an idle machine only).
 bench: $(STAMP)
-	@for b in bench/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	$(PY) bench/report.py
 
 clean:
 	rm -rf build install log .pytest_cache

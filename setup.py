@@ -15,6 +15,8 @@ NODES = {
     'fatigue': 'fatigue_node.nodes.fatigue:main',
     'recorder': 'msg_tools.nodes.recorder:main',
     'replay': 'msg_tools.nodes.replay:main',
+    'imu_motion': 'suspension_sim.nodes.imu_motion:main',
+    'scene_markers': 'suspension_fatigue.nodes.scene_markers:main',
 }
 
 # No compiled extensions: numpy/scipy are the implementation (docs/performance.md says what a

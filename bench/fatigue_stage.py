@@ -3,17 +3,20 @@
 The default thesis configuration (``load_pipeline_params(duration=60)``: 16 bolt-hole probes x
 top/bottom = 32 probes, 12 force channels, dt = 1 ms) is driven with the mount forces of the real
 chain ``road -> VehicleStage -> MountForceStage`` (60 s of road, generated once). The
-:class:`fatigue_node.pipeline.FatigueStage` processes them in blocks of 500, 1000 (the product default) and 5000 samples
-(stress, streaming rainflow, Miner, provisional damage, Welch PSD: everything ``process`` does);
-the best of a few repeats gives samples/s and the real-time factor at 1 kHz.
+:class:`fatigue_node.pipeline.FatigueStage` processes them in blocks of 500, 1000 (the product
+default) and 5000 samples (stress, streaming rainflow, Miner, provisional damage, Welch PSD:
+everything ``process`` does); the best of a few repeats gives samples/s and the real-time
+factor at 1 kHz.
 
 Side by side (the peer): the `rainflow` package counting each probe's whole equivalent stress
 record (no streaming, no stress model, no Welch), with the same S-N curve; the final damages are
 checked equal (relative 1e-12) and the ratio of the two times is printed. The load is reported
-as rainflow reversals per second per probe. Last line: one JSON object with the figures.
+as rainflow reversals per second per probe. Last line: one JSON object with the figures
+(``--json``: only that object on stdout).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -110,4 +113,12 @@ def main() -> dict:
 
 
 if __name__ == '__main__':
-    main()
+    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
+    json_only = '--json' in sys.argv[1:]
+    argv = [a for a in sys.argv[1:] if a != '--json']
+    if argv:
+        sys.exit('usage: python bench/fatigue_stage.py [--json]')
+    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
+        result = main()
+    if json_only:
+        print(json.dumps(result))

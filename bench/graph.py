@@ -14,7 +14,9 @@ Usage: python bench/graph.py [--duration S] [--baseline-duration S] [--repeat N]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import sys
 import os
 import shutil
 import statistics
@@ -177,8 +179,8 @@ def main(argv=None) -> dict:
         rtfs_one = [r[0] for r in runs]
         rtf_one = statistics.median(rtfs_one)
         _, s_one, bag = runs[0]
-        print(f'(a) one-process graph:   {rtf_one:8.1f}x real time  ({args.duration:g} s at 1 kHz; '
-              f'median of {_fmt(rtfs_one)})')
+        print(f'(a) one-process graph:   {rtf_one:8.1f}x real time  ({args.duration:g} s at '
+              f'1 kHz; median of {_fmt(rtfs_one)})')
         rtf_multi, r_multi = bench_multi_process(args.duration, tmp)
         print(f'(b) multi-process graph: {rtf_multi:8.1f}x real time (streaming; '
               f"{r_multi['total_wall_s']:.1f} s wall with start-up and discovery)")
@@ -218,4 +220,10 @@ def main(argv=None) -> dict:
 
 
 if __name__ == '__main__':
-    main()
+    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
+    json_only = '--json' in sys.argv[1:]
+    argv = [a for a in sys.argv[1:] if a != '--json']
+    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
+        result = main(argv)
+    if json_only:
+        print(json.dumps(result))

@@ -10,6 +10,7 @@ reading. Last line: one JSON object.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -73,4 +74,10 @@ def main(argv=None) -> dict:
 
 
 if __name__ == '__main__':
-    main()
+    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
+    json_only = '--json' in sys.argv[1:]
+    argv = [a for a in sys.argv[1:] if a != '--json']
+    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
+        result = main(argv)
+    if json_only:
+        print(json.dumps(result))

@@ -284,32 +284,39 @@ class MinerDamage:
                 _add_binned(mats[k]._counts, cells[a:b, 1:], sums[a:b])
 
     def _account_many(self, cycles: np.ndarray, owner: np.ndarray,
-                      d: Optional[np.ndarray] = None) -> None:
+                      d: Optional[np.ndarray] = None, sar: Optional[np.ndarray] = None) -> None:
         """Damage, cycle counts and matrix cells of closed cycles ``(c, >=3)`` of the probes
-        ``owner (c,)``: one S-N evaluation for all probes (or their damages ``d``).
+        ``owner (c,)``: one S-N evaluation for all probes (or their damages ``d`` and
+        mean-corrected amplitudes ``sar``, when the caller has them).
         """
         if cycles.shape[0] == 0:
             return
         P2 = 2 * self.n_probes
-        key = 2 * np.asarray(owner, dtype=np.int64) + (cycles[:, 2] != 1.0)
+        owner = np.asarray(owner, dtype=np.int64)
+        half = cycles[:, 2] != 1.0
+        key = 2 * owner + half
+        if sar is None:
+            sar = self.sn.equivalent_amplitude(0.5 * cycles[:, 0], cycles[:, 1])
         if d is None:
-            d = self.sn.cycle_damage(cycles)
+            d = self.sn.cycle_damage(cycles, sar)
         dsum = np.bincount(key, weights=d, minlength=P2)
         n = np.bincount(key, minlength=P2)
         self.closed_full += dsum[0::2]
         self.closed_half += dsum[1::2]
         self.full_cycles += n[0::2]
         self.half_cycles += n[1::2]
-        self._track_amplitudes(cycles, owner)
+        self._track_amplitudes(owner, sar, half)
         self._pend(cycles, owner)
 
-    def _track_amplitudes(self, cycles: np.ndarray, owner: np.ndarray) -> None:
-        """Update the largest mean-corrected amplitudes with closed cycles ``(c, >=3)``."""
-        if cycles.shape[0] == 0:
+    def _track_amplitudes(self, owner: np.ndarray, sar: np.ndarray, half: np.ndarray) -> None:
+        """Update the largest mean-corrected amplitudes with closed cycles (their probes
+        ``owner``, amplitudes ``sar`` [Pa] and half-cycle mask ``half``).
+        """
+        if not half.any():
+            np.maximum.at(self.max_amplitude_full, owner, sar)
             return
-        sar = self.sn.equivalent_amplitude(0.5 * cycles[:, 0], cycles[:, 1])
-        half = cycles[:, 2] != 1.0
-        np.maximum.at(self.max_amplitude_full, owner[~half], sar[~half])
+        full = ~half
+        np.maximum.at(self.max_amplitude_full, owner[full], sar[full])
         np.maximum.at(self.max_amplitude_half, owner[half], sar[half])
 
     def max_amplitude(self, residue: str = 'half') -> np.ndarray:
@@ -393,8 +400,9 @@ class MinerDamage:
         both = np.empty((nc + res.shape[0], 3))
         both[:nc] = cycles[:, :3]
         both[nc:] = res
-        d = self.sn.cycle_damage(both)
-        self._account_many(cycles, owner, d[:nc])
+        sar = self.sn.equivalent_amplitude(0.5 * both[:, 0], both[:, 1])
+        d = self.sn.cycle_damage(both, sar)
+        self._account_many(cycles, owner, d[:nc], sar[:nc])
         closed = self.closed
         return closed, closed + np.bincount(res_owner, weights=d[nc:], minlength=self.n_probes)
 

@@ -3,12 +3,13 @@
 :class:`FatigueStage` is the pure code path shared by the ``fatigue`` node, the CLI and offline
 replay (``docs/architecture.md``): one ``mounts/forces`` block in, one ``fatigue/damage`` row
 out, explicit JSON state for checkpoints. :data:`FATIGUE_SCHEMA` declares the ``fatigue``
-parameters (stress keys consumed by :func:`fatigue_node.stress_sources.stress_model_from_params`, and
-the fatigue keys used here).
+parameters (stress keys consumed by
+:func:`fatigue_node.stress_sources.stress_model_from_params`, and the fatigue keys used here).
+The end-of-run results live in :mod:`fatigue_node.summary`, the checks and files of a
+checkpoint in :mod:`fatigue_node.checkpoint`.
 """
 from __future__ import annotations
 
-import math
 from typing import List, Optional
 
 import numpy as np
@@ -17,12 +18,14 @@ from msg_tools.blocks import DT_RELATIVE_TOLERANCE, Block, StreamContinuity, _sc
 from msg_tools.errors import BlockError, ParameterError, StateError
 from msg_tools.params import Param, ParamSchema
 
-from . import margins
+from . import summary as _summary
+from .checkpoint import (STATE_KIND, STATE_VERSION, check_stage_state, from_jsonable,
+                         to_jsonable)
 from .materials import load_material
-from .miner import MinerDamage, life_from_damage
+from .miner import MinerDamage
 from .rainflow import RESIDUE_RULES
 from .sn import MEAN_STRESS_METHODS, SN_EXTENSIONS, SNCurve
-from .spectral import StreamingWelch, spectral_cross_check, spectral_moments
+from .spectral import StreamingWelch
 from .stress import StressModel
 
 __all__ = ['FATIGUE_SCHEMA', 'FatigueStage', 'LIFE_CAP_H', 'damage_channels',
@@ -54,6 +57,18 @@ FATIGUE_SCHEMA = ParamSchema('fatigue', (
     # (The plate's density is mount_force.component_density: one source of truth.)
     Param('plate_mesh_size', 0.01, 'plate FE element size', 'm', min=0.0, min_exclusive=True,
           max=1.0),
+    # (stress dynamics: fatigue_node.modal_stress, docs/stress.md "Modal stress")
+    Param('stress_dynamics', 'quasi_static', 'quasi-static stress (sigma = H F) or the modal '
+          'transient model (elastic modes as states, static correction)',
+          choices=('quasi_static', 'modal')),
+    Param('modal_damping_ratio', 0.02, 'damping ratio of the elastic modes (modal; bolted '
+          'steel assembly)', '', min=0.0, min_exclusive=True, max=1.0),
+    Param('modal_cutoff_hz', 500.0, 'modes at or below this frequency are dynamic, the rest '
+          'quasi-static (modal)', 'Hz', min=0.0, min_exclusive=True),
+    Param('modal_max_modes', 20, 'at most this many dynamic modes (modal)', '', min=1,
+          max=500),
+    Param('modes_file', '', 'CSV or NPZ of the component\'s elastic modes (modal with '
+          'stress_source influence_file)'),
     # -- fatigue ----------------------------------------------------------------------------
     Param('material', 'AISI1040', 'bundled material name or path of a material YAML file'),
     Param('mean_stress', 'goodman', 'mean-stress correction', choices=MEAN_STRESS_METHODS),
@@ -89,8 +104,6 @@ FATIGUE_SCHEMA = ParamSchema('fatigue', (
           'ERROR', '', min=0.0, min_exclusive=True),
 ))
 
-_STATE_KIND = 'fatigue_node.pipeline.FatigueStage'
-_STATE_VERSION = 1
 _MAX_GAP_EVENTS = 50
 
 
@@ -122,8 +135,11 @@ class FatigueStage:
     ----------
     fatigue_params : dict
         The ``fatigue`` section (validated here with :data:`FATIGUE_SCHEMA`).
-    stress_model : fatigue_node.stress.StressModel
-        Forces (N) -> equivalent stress (Pa) at each probe.
+    stress_model : fatigue_node.stress.StressModel or a stateful stress model
+        Forces (N) -> equivalent stress (Pa) at each probe. A model with ``stateful = True``
+        (dynamics: ``get_state``/``set_state``, ``fresh()``, ``check_dt(dt)``) is copied at
+        rest with ``fresh()``, advanced block by block, and its state is part of
+        :meth:`get_state`.
     duration_hint : float, optional
         Expected record length [s] (informative only; lives use the samples processed).
 
@@ -135,6 +151,16 @@ class FatigueStage:
         ``t`` then per probe ``<p>_damage``, ``<p>_damage_provisional``, ``<p>_life_h``.
     last_stress_block : Block or None
         Equivalent stress [Pa] of the last processed block (``t``, then one channel per probe).
+    stress_model : stress model
+        The model this stage advances (for a stateful one, its own fresh copy).
+    stateful_stress : bool
+        The stress model keeps state (its ``stateful`` attribute).
+
+    Notes
+    -----
+    :meth:`process` does the streaming work (stress, rainflow, Miner); the end-of-run results
+    are :mod:`fatigue_node.summary` (:meth:`summary` delegates) and the state's checks and
+    files :mod:`fatigue_node.checkpoint`.
     """
 
     def __init__(self, fatigue_params: dict, stress_model, duration_hint: Optional[float] = None):
@@ -144,6 +170,16 @@ class FatigueStage:
                                  f'<= consumed_life_error ({p["consumed_life_error"]})',
                                  p['consumed_life_warn'])
         self.params = p
+        # A stress model with dynamics keeps state (interfaces: ``stateful``, ``fresh``,
+        # ``check_dt``, ``get_state``, ``set_state``): this stage advances its own copy at
+        # rest (the caller's object may serve other stages), and its state is in get_state.
+        self.stateful_stress = bool(getattr(stress_model, 'stateful', False))
+        if self.stateful_stress:
+            if hasattr(stress_model, 'fresh'):
+                stress_model = stress_model.fresh()
+            if hasattr(stress_model, 'check_dt'):
+                stress_model.check_dt(p['dt'])         # ParameterError fatigue.dt
+        self._checked_stress = self.stateful_stress or isinstance(stress_model, StressModel)
         self.stress_model = stress_model
         self.duration_hint = duration_hint
         self.material = load_material(p['material'], param='fatigue.material')
@@ -192,16 +228,8 @@ class FatigueStage:
                 raise BlockError('data[t]', f"the stream's time step {self.dt!r} s",
                                  f'step {float(d[k]):.9g} s between samples {k} and {k + 1}')
 
-    def process(self, forces_block: Block) -> Block:
-        """Process one ``mounts/forces`` block; return one ``fatigue/damage`` row.
-
-        Raises
-        ------
-        BlockError
-            Wrong channels, non-finite values, wrong time step, or samples already processed
-            (overlap). The state is unchanged when it raises.
-        """
-        block = forces_block
+    def _check_block(self, block: Block) -> None:
+        """Channels, samples, finite values, time step and overlap (BlockError; no change)."""
         if not isinstance(block, Block):
             raise BlockError('block', 'a msg_tools.blocks.Block', type(block).__name__)
         if block.channels != self.input_channels:
@@ -215,14 +243,40 @@ class FatigueStage:
             raise BlockError('data[t]', f'samples after t={(nxt - 1) * self.dt:.9g} s '
                                         '(already processed)',
                              f'a block starting at t={t0:.9g} s (overlap)')
+
+    def _stress(self, block: Block) -> np.ndarray:
+        """Equivalent stress (n, P) [Pa] of a checked forces block (BlockError if not finite).
+
+        A stateful stress model advances by the block; if this raises, its state is put back.
+        """
         method, component = self.params['equivalent_stress'], self.params['stress_component']
-        if isinstance(self.stress_model, StressModel):
-            # The forces were checked just above (finite, F channels): no re-check.
-            stress = self.stress_model.equivalent_checked(block.values, method, component)
-        else:
-            stress = self.stress_model.equivalent(block.values, method, component)
-        if not np.isfinite(stress).all():
-            raise BlockError('stress', 'finite equivalent stress', 'NaN or inf')
+        saved = self.stress_model.get_state() if self.stateful_stress else None
+        try:
+            if self._checked_stress:
+                # The forces were checked (finite, F channels): no re-check.
+                stress = self.stress_model.equivalent_checked(block.values, method, component)
+            else:
+                stress = self.stress_model.equivalent(block.values, method, component)
+            if not np.isfinite(stress).all():
+                raise BlockError('stress', 'finite equivalent stress', 'NaN or inf')
+        except BaseException:
+            if saved is not None:
+                self.stress_model.set_state(saved)
+            raise
+        return stress
+
+    def process(self, forces_block: Block) -> Block:
+        """Process one ``mounts/forces`` block: stress, rainflow counting and Miner damage;
+        return one ``fatigue/damage`` row.
+
+        Raises
+        ------
+        BlockError
+            Wrong channels, non-finite values, wrong time step, or samples already processed
+            (overlap). The state is unchanged when it raises.
+        """
+        self._check_block(forces_block)
+        stress = self._stress(forces_block)
         event = self.continuity.check(forces_block)
         if event is not None:
             self.gap_events.append({'kind': event.kind, 'expected_t': event.expected_t,
@@ -249,7 +303,8 @@ class FatigueStage:
                                                          ('t',) + self.probe_names)
         return self._last_stress_block
 
-    def _life_h(self, damage: np.ndarray) -> np.ndarray:
+    def life_hours(self, damage: np.ndarray) -> np.ndarray:
+        """Life [h] of damages ``damage`` [-] over the time analysed (inf where 0)."""
         # (T / 3600) / D where D > 0, inf elsewhere (no division by zero done)
         out = np.full(damage.shape, np.inf)
         return np.divide(self.duration_s / 3600.0, damage, out=out, where=damage > 0)
@@ -259,7 +314,7 @@ class FatigueStage:
         row[0] = t
         row[1::3] = closed
         row[2::3] = prov
-        row[3::3] = self._life_h(prov)
+        row[3::3] = self.life_hours(prov)
         # The cap (_cap on each part) only when something is not finite: one check per row.
         if not np.isfinite(row).all():
             row = _cap(row)
@@ -290,165 +345,53 @@ class FatigueStage:
             return self.miner.final.copy()
         return self.miner.provisional(self.params['residue'])
 
-    # -- results ----------------------------------------------------------------------------
+    # -- results (fatigue_node.summary) -----------------------------------------------------
+    #: Fraction of the stress variance below the band's upper frequency.
+    BAND_ENERGY = _summary.BAND_ENERGY
+
     def summary(self) -> dict:
-        """Per-probe damage and life, worst probe, rainflow matrices, counts and gaps.
+        """Per-probe damage and life, worst probe, rainflow matrices, counts and gaps
+        (:func:`fatigue_node.summary.summary`).
 
         Before :meth:`finish` the damage is closed + residue closed by the ``residue`` rule
         (what finishing now would give); ``finished`` tells which.
         """
-        names = self.probe_names
-        D = self.current_damage()
-        T = self.duration_s
-        speed = self.params['speed_kmh']
-        probes = {}
-        for i, p in enumerate(names):
-            life = life_from_damage(D[i], T, speed)
-            probes[p] = {'damage': float(D[i]), 'damage_closed': float(self.miner.closed[i]),
-                         'damage_provisional_half': float(self.last_provisional[i])
-                         if not self.finished else float(D[i]),
-                         'full_cycles': float(self.miner.full_cycles[i]),
-                         'half_cycles': float(self.miner.half_cycles[i]), **life}
-        worst = int(np.argmax(D)) if len(D) else 0
-        worst_life = life_from_damage(D[worst], T, speed)
-        spectral = self._spectral(D)
-        for p in names:
-            probes[p].update(spectral.get(p, {}))
-        res = self.params['residue'] if not self.finished else self.miner.residue_rule
-        smax = self.miner.max_amplitude(res)
-        for i, p in enumerate(names):
-            probes[p].update(self._margins(D[i], smax[i], probes[p]['life_hours']))
-        component = self._margins(D[worst], float(smax.max()) if len(smax) else 0.0,
-                                  worst_life['life_hours'])
-        return {
-            'finished': self.finished,
-            'residue': res,
-            'material': self.material.name,
-            'mean_stress': self.params['mean_stress'],
-            'equivalent_stress': self.params['equivalent_stress'],
-            'probes': probes,
-            'worst_probe': names[worst],
-            'damage': float(D[worst]),
-            'min_life_hours': worst_life['life_hours'],
-            'min_life_repetitions': worst_life['life_repetitions'],
-            'min_life_km': worst_life['life_km'],
-            'static_failure': [p for i, p in enumerate(names) if math.isinf(D[i])],
-            'duration_s': T,
-            'samples': self.samples,
-            'blocks': self.continuity.blocks,
-            'first_t': self.first_t,
-            'last_t': self.last_t,
-            'gaps': {'count': self.continuity.gaps,
-                     'missing_samples': self.continuity.missing_samples,
-                     'events': list(self.gap_events)},
-            'gap_flag': self.continuity.gaps > 0,
-            'rainflow_matrices': {p: self.miner.matrix(i, None if self.finished else res)
-                                  .to_dict() for i, p in enumerate(names)},
-            'quasi_static_check': self.quasi_static_check(),
-            **component,
-            'validity': {'sn_extrapolation': margins.sn_extrapolation_flag(
-                self.sn, component['max_amplitude_mpa'] * 1e6)},
-        }
+        return _summary.summary(self)
 
     def current_margins(self) -> dict:
-        """The component's margin keys now (as in :meth:`summary`) from the provisional
-        damage of the last row (closed + residue as half cycles; the final damage once
-        finished), with the ``sn_extrapolation`` flag: what ``/diagnostics`` publishes.
+        """The component's margin keys now, from the last row's provisional damage, with the
+        ``sn_extrapolation`` flag (:func:`fatigue_node.summary.current_margins`): what
+        ``/diagnostics`` publishes.
         """
-        D = self.miner.final if self.finished else self.last_provisional
-        smax = self.miner.max_amplitude('half')
-        worst = int(np.argmax(D))
-        life = float(self._life_h(np.asarray(D[worst:worst + 1], dtype=float))[0])
-        out = self._margins(float(D[worst]), float(smax.max()), life)
-        out['sn_extrapolation'] = margins.sn_extrapolation_flag(self.sn, float(smax.max()))
-        return out
-
-    def _margins(self, damage: float, max_amplitude: float, life_hours: float) -> dict:
-        """The margin keys of a probe or the component (:mod:`fatigue_node.margins`)."""
-        sn = self.sn
-        n_ref = self.params['n_ref']
-        knee = sn.knee_amplitude
-        return {'equivalent_amplitude_mpa':
-                margins.equivalent_amplitude_of_damage(sn, damage, n_ref) / 1e6,
-                'n_ref': n_ref, 'max_amplitude_mpa': float(max_amplitude) / 1e6,
-                'knee_amplitude_mpa': knee / 1e6,
-                'margin': margins.margin_of(knee, max_amplitude),
-                'verdict': margins.verdict(sn, damage, max_amplitude, life_hours),
-                'sn_extrapolated': margins.sn_extrapolated(sn, max_amplitude)}
-
-    #: Fraction of the stress variance below the band's upper frequency.
-    BAND_ENERGY = 0.99
+        return _summary.current_margins(self)
 
     def quasi_static_check(self) -> dict:
-        """Is the component's first natural frequency far above the stress band?
-
-        ``sigma = H F`` (quasi-static superposition) ignores the component's own dynamics; it
-        holds when the first elastic natural frequency is at least 3x the upper frequency of
-        the loading. The band's upper frequency is measured on the stress itself: the frequency
-        below which 99 % of the (Welch) stress variance lies, the largest over the probes.
-        Returns ``natural_frequency_hz``, ``stress_band_upper_hz`` and ``warning`` (None when
-        the assumption holds).
+        """Is the first natural frequency far above the stress band?
+        (:func:`fatigue_node.summary.quasi_static_check`)
         """
-        from .plate_fe import natural_frequency_warning
-        f1 = getattr(self.stress_model, 'natural_frequency_hz', None)
-        band = None
-        if self.welch is not None and self.welch.psd() is not None:
-            f = self.welch.frequencies
-            G = self.welch.psd()[1:]               # without the static mean (0 Hz)
-            cum = np.cumsum(G, axis=0)
-            total = cum[-1]
-            ok = total > 0
-            if ok.any():
-                idx = np.argmax(cum[:, ok] >= self.BAND_ENERGY * total[ok], axis=0)
-                band = float(f[1:][idx].max())
-        warning = None if band is None else natural_frequency_warning(f1, band)
-        return {'natural_frequency_hz': f1, 'stress_band_upper_hz': band, 'warning': warning}
+        return _summary.quasi_static_check(self, self.BAND_ENERGY)
 
-    def _spectral(self, D) -> dict:
-        if self.welch is None or self.welch.psd() is None:
-            return {}
-        f = self.welch.frequencies
-        G = self.welch.psd()
-        mean = self.welch.mean()
-        T = self.duration_s
-        out = {}
-        M = spectral_moments(f, G)                 # every probe at once
-        for i, p in enumerate(self.probe_names):
-            m = {j: float(M[j][i]) for j in M}
-            # a constant stress or an undefined Dirlik fit: a note, not an exception
-            sc = spectral_cross_check(f, G[:, i], T, self.material, mean[i], moments=m,
-                                      compressive_mean_benefit=self.sn.compressive_mean_benefit)
-            dd = sc['dirlik_damage']
-            out[p] = {**sc, 'static_mean_pa': float(mean[i]),
-                      'rainflow_to_dirlik': float(D[i] / dd) if dd else None}
-        return out
-
-    # -- state ------------------------------------------------------------------------------
+    # -- state (checks and files: fatigue_node.checkpoint) ----------------------------------
     def get_state(self) -> dict:
-        return {'kind': _STATE_KIND, 'version': _STATE_VERSION,
+        """The stage's state as JSON data (with the stress model's, when it is stateful)."""
+        return {'kind': STATE_KIND, 'version': STATE_VERSION,
                 'probe_names': list(self.probe_names),
                 'input_channels': list(self.input_channels), 'dt': self.dt,
                 'miner': self.miner.get_state(),
                 'welch': None if self.welch is None else self.welch.get_state(),
                 'continuity': self.continuity.get_state(),
                 'gap_events': list(self.gap_events), 'first_t': self.first_t,
-                'last_t': self.last_t, 'last_provisional': self.last_provisional.tolist()}
+                'last_t': self.last_t, 'last_provisional': self.last_provisional.tolist(),
+                'stress_model': (to_jsonable(self.stress_model.get_state())
+                                 if self.stateful_stress else None)}
 
     def set_state(self, state: dict) -> None:
-        if not isinstance(state, dict) or state.get('kind') != _STATE_KIND:
-            raise StateError('FatigueStage.set_state: not a fatigue stage state')
-        if state.get('version') != _STATE_VERSION:
-            raise StateError(f'FatigueStage.set_state: version {state.get("version")!r}, '
-                             f'expected {_STATE_VERSION}')
-        if tuple(state['probe_names']) != self.probe_names or \
-                tuple(state['input_channels']) != self.input_channels:
-            raise StateError('FatigueStage.set_state: the state is for other probes or force '
-                             'channels')
-        if state['dt'] != self.dt:
-            raise StateError(f'FatigueStage.set_state: state dt {state["dt"]} s differs from '
-                             f'{self.dt} s')
-        if (state['welch'] is None) != (self.welch is None):
-            raise StateError('FatigueStage.set_state: spectral_nperseg differs from the state')
+        """Restore a state from :meth:`get_state` (StateError if it does not fit this stage:
+        :func:`fatigue_node.checkpoint.check_stage_state`).
+        """
+        check_stage_state(state, self)
+        if self.stateful_stress:
+            self.stress_model.set_state(from_jsonable(state['stress_model']))
         self.miner.set_state(state['miner'])
         if self.welch is not None:
             self.welch.set_state(state['welch'])

@@ -51,9 +51,10 @@ from msg_tools.geometry import MOUNT_INSET, default_mount_positions
 
 from .stress import StressModel, force_channel_names
 
-__all__ = ['PlateModel', 'StaticSolution', 'plate_stress_model', 'default_mount_positions',
-           'probe_points', 'graded_grid', 'natural_frequency_warning', 'bolt_hole_kt',
-           'BOLT_HEAD_DIAMETER', 'BOLT_DIAMETER', 'PROBE_RADIUS', 'MOUNT_INSET', 'SHEAR_CORRECTION']
+__all__ = ['PlateModel', 'StaticSolution', 'plate_stress_model', 'plate_modal_basis',
+           'default_mount_positions', 'probe_points', 'graded_grid',
+           'natural_frequency_warning', 'bolt_hole_kt', 'BOLT_HEAD_DIAMETER', 'BOLT_DIAMETER',
+           'PROBE_RADIUS', 'MOUNT_INSET', 'SHEAR_CORRECTION']
 
 #: Bolt-head diameter (m), thesis section 5.3.8: the mount force acts on the head's annulus.
 BOLT_HEAD_DIAMETER = 0.015
@@ -190,7 +191,8 @@ class StaticSolution:
         inertia relief, applied loads otherwise.
     acc_membrane, acc_bending : ndarray (3, k) or None
         Rigid-body accelerations (inertia relief): membrane ``[ax, ay, alpha_z]`` [m/s^2,
-        rad/s^2]; bending ``[az, alpha_x, alpha_y]`` in the basis of :meth:`PlateModel.rigid_modes`.
+        rad/s^2]; bending ``[az, alpha_x, alpha_y]`` in the basis of
+        :meth:`PlateModel.rigid_modes`.
     """
 
     u_membrane: np.ndarray
@@ -586,6 +588,73 @@ class PlateModel:
             freqs.extend(np.sqrt(np.maximum(vals, 0.0)) / (2 * np.pi))
         return np.sort(np.array(freqs))[:count]
 
+    def _eig_lowest(self, K, M, k: int):
+        """The ``k`` lowest eigenpairs of ``K phi = omega^2 M phi`` (shift-invert about a small
+        negative shift, fixed start vector), ascending: (omega^2 (k,), phi (n, k)).
+        """
+        k = min(k, K.shape[0] - 2)
+        scale = abs(K.diagonal()).max() / abs(M.diagonal()).max()
+        sigma = -1e-6 * scale
+        lu = _factor(K - sigma * M)
+        op = spla.LinearOperator(K.shape, matvec=lu.solve, dtype=float)
+        v0 = np.random.default_rng(0).standard_normal(K.shape[0])
+        vals, vecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which='LM', OPinv=op, v0=v0,
+                                ncv=min(K.shape[0] - 1, max(2 * k + 1, 20)), tol=1e-10)
+        order = np.argsort(vals)
+        return vals[order], vecs[:, order]
+
+    def elastic_modes(self, max_count: int, max_frequency_hz: float,
+                      include_membrane: bool = True):
+        """Elastic modes of the free plate up to ``max_frequency_hz``, at most ``max_count``.
+
+        Each mode is mass-normalised (``phi^T M phi = 1``, kg m^2 units folded into phi) and
+        made exactly M-orthogonal to the rigid-body modes of :meth:`rigid_modes` (a projection
+        that only removes round-off: eigenvectors of distinct eigenvalues are M-orthogonal).
+
+        Returns
+        -------
+        frequencies_hz : ndarray (K,)
+            Ascending.
+        phi_membrane : ndarray (2 n, K)
+            ``u, v`` per node (zero for bending modes; membrane and bending are uncoupled).
+        phi_bending : ndarray (3 n, K)
+            ``w, beta_x, beta_y`` per node (zero for membrane modes).
+        """
+        Pm, Pb = self.rigid_modes()
+        found = []     # (omega^2, which, phi)
+        problems = [('bending', self.K_bending, self.M_bending, Pb)]
+        if include_membrane:
+            problems.append(('membrane', self.K_membrane, self.M_membrane, Pm))
+        w2_max = (2 * np.pi * max_frequency_hz) ** 2
+        for which, K, M, P in problems:
+            # a few modes first (membrane modes of a thin plate lie ~L/t above the bending
+            # ones: one), all max_count only while every mode found is below the cut-off
+            first = 1 if which == 'membrane' else min(max_count, 12)
+            for k in sorted({first + 3, max_count + 3}):
+                vals, vecs = self._eig_lowest(K, M, k)
+                elastic = vals > 1e-8 * vals[-1]
+                vals, vecs = vals[elastic], vecs[:, elastic]
+                if not len(vals) or vals[-1] > w2_max or len(vals) >= max_count:
+                    break
+            MP = M @ P
+            PMP = P.T @ MP
+            for w2, phi in zip(vals, vecs.T):
+                if w2 > w2_max:
+                    break
+                phi = phi - P @ np.linalg.solve(PMP, MP.T @ phi)
+                phi = phi / math.sqrt(float(phi @ (M @ phi)))
+                phi = phi * (1.0 if phi[np.argmax(np.abs(phi))] > 0 else -1.0)   # sign rule
+                found.append((float(w2), which, phi))
+        found.sort(key=lambda e: e[0])
+        found = found[:max_count]
+        n = self.n_nodes
+        fm = np.zeros((2 * n, len(found)))
+        fb = np.zeros((3 * n, len(found)))
+        for i, (_, which, phi) in enumerate(found):
+            (fm if which == 'membrane' else fb)[:, i] = phi
+        freqs = np.sqrt(np.array([e[0] for e in found])) / (2 * np.pi)
+        return freqs, fm, fb
+
 
 # --------------------------------------------------------------------------- component model
 def _mount_positions(footprint, thickness, positions, mount_names, inset) -> np.ndarray:
@@ -645,8 +714,10 @@ def graded_grid(lo: float, hi: float, mesh_size: float, centers=(),
 
 
 @functools.lru_cache(maxsize=8)
-def _plate_stress_model_cached(footprint, thickness, mounts, mount_names, E, nu, rho,
-                               mesh_size, extra, kt, bolt_d, head_d) -> StressModel:
+def _plate_and_loads(footprint, thickness, mounts, E, nu, rho, mesh_size, bolt_d, head_d):
+    """The plate FE on its graded mesh and the unit-load columns of the force channels
+    (membrane (2 n, F), bending (3 n, F)): shared by the influence matrix and the modes.
+    """
     Lx, Ly = footprint
     mounts = np.asarray(mounts).reshape(-1, 3)
     plate = PlateModel(Lx, Ly, thickness, E, nu, rho, origin=(-Lx / 2, -Ly / 2),
@@ -659,7 +730,12 @@ def _plate_stress_model_cached(footprint, thickness, mounts, mount_names, E, nu,
         fm, fb = plate.annulus_load(m[:2], (1.0, 1.0, 1.0), bolt_d / 2, head_d / 2)
         fm_cols[0::2, 3 * k], fm_cols[1::2, 3 * k + 1] = fm[0::2], fm[1::2]
         fb_cols[0::3, 3 * k + 2] = fb[0::3]
-    sol = plate.solve_inertia_relief(fm_cols, fb_cols)
+    return plate, fm_cols, fb_cols
+
+
+def _probe_layout(mount_names, mounts, extra, kt):
+    """Probe names, points (P, 2) m and Kt per probe: 4 per mount x top/bot, then the user's."""
+    mounts = np.asarray(mounts).reshape(-1, 3)
     names, pts, kts = [], [], []
     for name, m in zip(mount_names, mounts):
         for k, p in enumerate(probe_points(m[:2])):
@@ -673,7 +749,16 @@ def _plate_stress_model_cached(footprint, thickness, mounts, mount_names, E, nu,
             names.append(f'u{k}_{surf}')
             pts.append(p)
             kts.append(1.0)
-    pts = np.array(pts)
+    return names, np.array(pts), np.array(kts)
+
+
+@functools.lru_cache(maxsize=8)
+def _plate_stress_model_cached(footprint, thickness, mounts, mount_names, E, nu, rho,
+                               mesh_size, extra, kt, bolt_d, head_d) -> StressModel:
+    plate, fm_cols, fb_cols = _plate_and_loads(footprint, thickness, mounts, E, nu, rho,
+                                               mesh_size, bolt_d, head_d)
+    sol = plate.solve_inertia_relief(fm_cols, fb_cols)
+    names, pts, kts = _probe_layout(mount_names, mounts, extra, kt)
     # stresses at each distinct point once (top & bottom share it)
     uniq = pts[0::2]
     S = plate.surface_stress(uniq, sol)                 # (P/2, 2, 3, F)
@@ -683,48 +768,31 @@ def _plate_stress_model_cached(footprint, thickness, mounts, mount_names, E, nu,
                        probe_xy=pts, natural_frequency_hz=f1, source='plate_fe')
 
 
-def plate_stress_model(footprint=(0.4, 0.3), thickness: float = 0.003, mount_positions=(),
-                       mount_names: Sequence[str] = ('fl', 'fr', 'rl', 'rr'),
-                       youngs_modulus: float = 200e9, poisson: float = 0.3,
-                       density: float = 7850.0, mesh_size: float = 0.01,
-                       extra_probes=(), kt: float = 1.0, mount_inset: float = MOUNT_INSET,
-                       bolt_diameter: float = BOLT_DIAMETER,
-                       bolt_head_diameter: float = BOLT_HEAD_DIAMETER) -> StressModel:
-    """Unit-load influence matrix of the free plate by the flat-shell FE with inertia relief.
+@functools.lru_cache(maxsize=8)
+def _plate_modal_basis_cached(footprint, thickness, mounts, mount_names, E, nu, rho,
+                              mesh_size, extra, bolt_d, head_d, max_modes, cutoff_hz):
+    from .modal_stress import ModalBasis
+    plate, fm_cols, fb_cols = _plate_and_loads(footprint, thickness, mounts, E, nu, rho,
+                                               mesh_size, bolt_d, head_d)
+    freqs, phi_m, phi_b = plate.elastic_modes(max_modes, cutoff_hz)
+    names, pts, _ = _probe_layout(mount_names, mounts, extra, 1.0)
+    K = len(freqs)
+    zeros_m, zeros_b = np.zeros_like(fm_cols[:, :0]), np.zeros_like(fb_cols[:, :0])
+    if K:
+        modal = StaticSolution(phi_m, phi_b, zeros_m, zeros_b)
+        S = plate.surface_stress(pts[0::2], modal).reshape(-1, 3, K)   # Pa per unit coord.
+    else:
+        S = np.zeros((len(names), 3, 0))
+    gamma = fm_cols.T @ phi_m + fb_cols.T @ phi_b                      # (F, K)
+    return ModalBasis(frequencies_hz=freqs, mount_shapes=gamma, stress_shapes=S,
+                      probe_names=tuple(names), force_channels=force_channel_names(mount_names),
+                      source='plate_fe')
 
-    Parameters
-    ----------
-    footprint : (length_x, width_y)
-        Plate size in m; the plate is centred on the CG, mid-plane at the CG.
-    thickness : float
-        m.
-    mount_positions : flattened (x, y, z) per mount, m
-        Relative to the CG; empty = :func:`default_mount_positions`. z is ignored (forces act
-        at the mid-plane).
-    mount_names : sequence of str
-    youngs_modulus, poisson, density : float
-        Pa, -, kg/m^3.
-    mesh_size : float
-        Element size in m away from the mounts; within MOUNT_ZONE (30 mm) of a
-        mount line the elements are MOUNT_REFINEMENT (4) times smaller. Default 10 mm:
-        probe stresses within 0.8 % of a 5 mm mesh.
-    extra_probes : flattened (x, y) per point, m
-        User probes (named ``u<k>_top``, ``u<k>_bot``); no stress concentration applied.
-    kt : float
-        Stress-concentration factor >= 1 for the 16 bolt-hole probes.
-    mount_inset : float
-        m, for the default mount layout.
-    bolt_diameter, bolt_head_diameter : float
-        m: the mount force is spread uniformly over this annulus (thesis section 5.3.8).
 
-    Returns
-    -------
-    StressModel
-        Probes ``<mount>_p<k>_<top|bot>`` (k = 0..3 at +x, +y, -x, -y of the bolt, radius
-        :data:`PROBE_RADIUS`) then the user probes; columns ``fx_<m>, fy_<m>, fz_<m>``;
-        ``natural_frequency_hz`` = first elastic mode of the free plate. Cached per
-        parameter set (the model is immutable).
-    """
+def _checked_args(footprint, thickness, mount_positions, mount_names, youngs_modulus,
+                  poisson, density, mesh_size, extra_probes, kt, mount_inset, bolt_diameter,
+                  bolt_head_diameter) -> tuple:
+    """The validated, hashable arguments of :func:`_plate_stress_model_cached`."""
     footprint = tuple(float(v) for v in footprint)
     if len(footprint) != 2 or not all(np.isfinite(v) and v > 0 for v in footprint):
         raise ParameterError('mount_force.component_footprint',
@@ -779,10 +847,93 @@ def plate_stress_model(footprint=(0.4, 0.3), thickness: float = 0.003, mount_pos
         raise ParameterError('fatigue.plate_poisson', 'a number in [0, 0.5)', poisson)
     if not (np.isfinite(kt) and kt >= 1):
         raise ParameterError('fatigue.stress_concentration', 'a factor >= 1', kt)
-    return _plate_stress_model_cached(
-        footprint, float(thickness), tuple(map(float, mounts.ravel())), mount_names,
-        float(youngs_modulus), float(poisson), float(density), float(mesh_size), extra,
-        float(kt), float(bolt_diameter), float(bolt_head_diameter))
+    return (footprint, float(thickness), tuple(map(float, mounts.ravel())), mount_names,
+            float(youngs_modulus), float(poisson), float(density), float(mesh_size), extra,
+            float(kt), float(bolt_diameter), float(bolt_head_diameter))
+
+
+def plate_stress_model(footprint=(0.4, 0.3), thickness: float = 0.003, mount_positions=(),
+                       mount_names: Sequence[str] = ('fl', 'fr', 'rl', 'rr'),
+                       youngs_modulus: float = 200e9, poisson: float = 0.3,
+                       density: float = 7850.0, mesh_size: float = 0.01,
+                       extra_probes=(), kt: float = 1.0, mount_inset: float = MOUNT_INSET,
+                       bolt_diameter: float = BOLT_DIAMETER,
+                       bolt_head_diameter: float = BOLT_HEAD_DIAMETER) -> StressModel:
+    """Unit-load influence matrix of the free plate by the flat-shell FE with inertia relief.
+
+    Parameters
+    ----------
+    footprint : (length_x, width_y)
+        Plate size in m; the plate is centred on the CG, mid-plane at the CG.
+    thickness : float
+        m.
+    mount_positions : flattened (x, y, z) per mount, m
+        Relative to the CG; empty = :func:`default_mount_positions`. z is ignored (forces act
+        at the mid-plane).
+    mount_names : sequence of str
+    youngs_modulus, poisson, density : float
+        Pa, -, kg/m^3.
+    mesh_size : float
+        Element size in m away from the mounts; within MOUNT_ZONE (30 mm) of a
+        mount line the elements are MOUNT_REFINEMENT (4) times smaller. Default 10 mm:
+        probe stresses within 0.8 % of a 5 mm mesh.
+    extra_probes : flattened (x, y) per point, m
+        User probes (named ``u<k>_top``, ``u<k>_bot``); no stress concentration applied.
+    kt : float
+        Stress-concentration factor >= 1 for the 16 bolt-hole probes.
+    mount_inset : float
+        m, for the default mount layout.
+    bolt_diameter, bolt_head_diameter : float
+        m: the mount force is spread uniformly over this annulus (thesis section 5.3.8).
+
+    Returns
+    -------
+    StressModel
+        Probes ``<mount>_p<k>_<top|bot>`` (k = 0..3 at +x, +y, -x, -y of the bolt, radius
+        :data:`PROBE_RADIUS`) then the user probes; columns ``fx_<m>, fy_<m>, fz_<m>``;
+        ``natural_frequency_hz`` = first elastic mode of the free plate. Cached per
+        parameter set (the model is immutable).
+    """
+    args = _checked_args(footprint, thickness, mount_positions, mount_names, youngs_modulus,
+                         poisson, density, mesh_size, extra_probes, kt, mount_inset,
+                         bolt_diameter, bolt_head_diameter)
+    return _plate_stress_model_cached(*args)
+
+
+def plate_modal_basis(footprint=(0.4, 0.3), thickness: float = 0.003, mount_positions=(),
+                      mount_names: Sequence[str] = ('fl', 'fr', 'rl', 'rr'),
+                      youngs_modulus: float = 200e9, poisson: float = 0.3,
+                      density: float = 7850.0, mesh_size: float = 0.01, extra_probes=(),
+                      mount_inset: float = MOUNT_INSET, bolt_diameter: float = BOLT_DIAMETER,
+                      bolt_head_diameter: float = BOLT_HEAD_DIAMETER, *, max_modes: int,
+                      cutoff_hz: float):
+    """The free plate's elastic modes for the modal stress model (same FE, mesh and probes as
+    :func:`plate_stress_model`, same arguments apart from ``kt``).
+
+    Parameters
+    ----------
+    max_modes : int
+        At most this many modes (the lowest; ``fatigue.modal_max_modes``).
+    cutoff_hz : float
+        Only modes at or below this frequency (Hz; ``fatigue.modal_cutoff_hz``).
+
+    Returns
+    -------
+    fatigue_node.modal_stress.ModalBasis
+        Mass-normalised modes: frequencies (Hz), mount shapes (F, K) = the unit-load vectors
+        of the force channels times the mode (m per unit modal coordinate, annulus-averaged),
+        stress shapes (P, 3, K) Pa per unit modal coordinate, without stress concentration.
+        Cached per parameter set.
+    """
+    if int(max_modes) != max_modes or max_modes < 1:
+        raise ParameterError('fatigue.modal_max_modes', 'a positive integer', max_modes)
+    if not (np.isfinite(cutoff_hz) and cutoff_hz > 0):
+        raise ParameterError('fatigue.modal_cutoff_hz', 'a positive frequency in Hz', cutoff_hz)
+    args = _checked_args(footprint, thickness, mount_positions, mount_names, youngs_modulus,
+                         poisson, density, mesh_size, extra_probes, 1.0, mount_inset,
+                         bolt_diameter, bolt_head_diameter)
+    geometry = args[:9] + args[10:]           # without kt
+    return _plate_modal_basis_cached(*geometry, int(max_modes), float(cutoff_hz))
 
 
 def natural_frequency_warning(natural_frequency_hz: Optional[float], road_band_upper_hz: float,

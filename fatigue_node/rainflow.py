@@ -208,7 +208,22 @@ def _remove_local_cycles_grouped(si: np.ndarray, sv: np.ndarray, grp: np.ndarray
     return alive, cyc, grp[h1]
 
 
-def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray):
+def _workspace(work: Optional[dict], m: int, P: int):
+    """Scratch arrays of :func:`_reversals_2d` for ``(m, P)`` blocks, kept in ``work`` (a dict
+    owned by the caller) between calls of the same shape: fresh arrays of this size would be
+    page-faulted in on every block.
+    """
+    ws = None if work is None else work.get('reversals')
+    if ws is None or ws[0].shape != (m + 1, P):
+        ws = (np.empty((m + 1, P)), np.empty((m, P)), np.empty((m, P)),
+              np.empty((P, m), dtype=bool))
+        if work is not None:
+            work['reversals'] = ws
+    return ws
+
+
+def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray,
+                  work: Optional[dict] = None):
     """Step 1 (reversals) for ``P`` signals at once.
 
     Parameters
@@ -217,6 +232,8 @@ def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray
         Next samples (the stream has already seen ``k0 >= 2`` samples).
     x_last, d_last : ndarray, shape (P,)
         Pending point (last distinct value) and the slope before it, per signal.
+    work : dict, optional
+        Keeps the scratch arrays between calls (:func:`_workspace`).
 
     Returns
     -------
@@ -230,15 +247,16 @@ def _reversals_2d(x: np.ndarray, k0: int, x_last: np.ndarray, d_last: np.ndarray
     L = m + 1
     # Common case first, in the samples' own (m, P) layout (no transpose): no plateau, i.e.
     # no zero difference (a - b == 0 exactly when a == b for finite floats).
-    cm = np.empty((L, P))
+    cm, d, prod, turn = _workspace(work, m, P)
     cm[0] = x_last
     cm[1:] = x
-    d = cm[1:] - cm[:-1]
-    if np.count_nonzero(d) == d.size:
-        prod = np.empty((m, P))
+    np.subtract(cm[1:], cm[:-1], out=d)
+    if d.all():
         np.multiply(d_last, d[0], out=prod[0])
         np.multiply(d[:-1], d[1:], out=prod[1:])
-        row, col = np.nonzero((prod < 0.0).T)        # sorted by signal, then index
+        # (P, m) layout: the flat positions come sorted by signal, then index.
+        np.less(prod.T, 0.0, out=turn)
+        row, col = np.divmod(np.flatnonzero(turn), m)
         return row, col + (k0 - 1), cm[col, row], cm[-1].copy(), d[-1].copy()
     c = np.empty((P, L))
     c[:, 0] = x_last
@@ -297,12 +315,13 @@ def _cached_residues(cache: Optional[dict], counters: Sequence['StreamingRainflo
 
 
 def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray,
-                  cache: Optional[dict] = None):
+                  cache: Optional[dict] = None, work: Optional[dict] = None):
     """Feed the columns of ``x`` (shape (m, P), finite) to ``P`` counters that have all seen the
     same number of samples; return the closed cycles ``(c, 5)`` and their counter ``(c,)``.
 
     ``cache`` (a dict owned by the caller, for the same counters on every call) keeps a flat
-    copy of the residues between calls, so they need not be gathered from the lists again.
+    copy of the residues between calls, so they need not be gathered from the lists again;
+    ``work`` (another such dict) keeps scratch arrays (:func:`_workspace`).
 
     The reversals of every signal are found at once (:func:`_reversals_2d`), the local cycles of
     every residue + new reversals sequence are removed at once
@@ -340,7 +359,7 @@ def _process_many(counters: Sequence['StreamingRainflow'], x: np.ndarray,
             return empty_cycles(), np.zeros(0, dtype=np.int64)
     x_last = np.array([rf._x for rf in counters])
     d_last = np.array([rf._d_last for rf in counters])
-    row, idx, val, x_new, d_new = _reversals_2d(x[start:], k0, x_last, d_last)
+    row, idx, val, x_new, d_new = _reversals_2d(x[start:], k0, x_last, d_last, work)
     for rf, a, b in zip(counters, x_new.tolist(), d_new.tolist()):
         rf._x = a
         rf._d_last = b
@@ -644,8 +663,8 @@ def repeat_cycles(values: Sequence[float], indices: Optional[Sequence[int]] = No
     For a history repeated ``B`` times, every repetition adds the closed cycles of one pass plus
     the cycles that the residue closes with the next pass. Those are the cycles of the residue
     taken as a closed loop: rotated to start and end at its absolute extreme, it closes into
-    full cycles only (Downing & Socie 1982, the start-at-the-maximum rearrangement). Used for the life in
-    repetitions ``B_f`` of thesis eq. 5.3, ``B_f * sum(n_i / N_i) = 1``.
+    full cycles only (Downing & Socie 1982, the start-at-the-maximum rearrangement). Used for
+    the life in repetitions ``B_f`` of thesis eq. 5.3, ``B_f * sum(n_i / N_i) = 1``.
 
     Parameters
     ----------

@@ -40,6 +40,7 @@ class RainflowBank:
         self.P = int(n_signals)
         self._counters = [StreamingRainflow() for _ in range(self.P)]
         self._cache: dict = {}
+        self._work: dict = {}
 
     @property
     def samples(self) -> int:
@@ -57,7 +58,7 @@ class RainflowBank:
         owner : ndarray of int, shape (c,)
             The signal of each cycle.
         """
-        return _process_many(self._counters, x, self._cache)
+        return _process_many(self._counters, x, self._cache, self._work)
 
     def provisional_half(self):
         """Cycles that ending every stream now would add, residue as ASTM half cycles.

@@ -40,6 +40,7 @@ Behaviour at the limits (documented in ``docs/fatigue.md`` and tested):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -164,23 +165,27 @@ class SNCurve:
         with np.errstate(divide='ignore'):
             return 1.0 / self.inverse_life(sigma_ar)
 
-    def cycle_damage(self, cycles: np.ndarray) -> np.ndarray:
+    def cycle_damage(self, cycles: np.ndarray, sar: Optional[np.ndarray] = None) -> np.ndarray:
         """Miner damage of each cycle of a rainflow cycle array (range, mean, count, ...).
 
         Parameters
         ----------
         cycles : ndarray, shape (c, >=3)
             Columns range [Pa], mean [Pa], count (1 or 0.5).
+        sar : ndarray, shape (c,), optional
+            The cycles' :meth:`equivalent_amplitude` [Pa] when the caller already has them
+            (the same floats are then not computed twice).
 
         Returns
         -------
         ndarray, shape (c,)
-            ``count / N(sigma_ar(range / 2, mean))``.
+            ``count / N(sigma_ar(range / 2, mean))``: one vectorised power for all cycles.
         """
         cycles = np.asarray(cycles, dtype=float)
         if cycles.shape[0] == 0:
             return np.zeros(0)
-        sar = self.equivalent_amplitude(0.5 * cycles[:, 0], cycles[:, 1])
+        if sar is None:
+            sar = self.equivalent_amplitude(0.5 * cycles[:, 0], cycles[:, 1])
         return cycles[:, 2] * self.inverse_life(sar)
 
     def damage(self, cycles: np.ndarray) -> float:

@@ -45,6 +45,7 @@ STRESS_COMPONENTS = ('sxx', 'syy', 'sxy')
 #: Equivalent-stress methods accepted by :meth:`StressModel.equivalent`.
 EQUIVALENT_METHODS = ('signed_von_mises', 'max_abs_principal', 'component')
 
+
 def force_channel_names(mount_names: Sequence[str]) -> Tuple[str, ...]:
     """``('fx_<m>', 'fy_<m>', 'fz_<m>')`` for each mount name, in mount order."""
     return tuple(f'f{axis}_{m}' for m in mount_names for axis in 'xyz')
@@ -158,7 +159,13 @@ class StressModel:
         First elastic natural frequency of the free component, when known (Hz).
     source : str
         Where ``H`` came from (``'plate_fe'``, a file path, ``'matrix'``).
+    stateful : bool
+        False: quasi-static, no state (a model with dynamics sets it True and keeps
+        ``get_state``/``set_state``; :class:`fatigue_node.pipeline.FatigueStage`).
     """
+
+    #: Quasi-static: the stress of a sample depends on that sample's forces only.
+    stateful = False
 
     def __init__(self, H, probe_names, force_channels, kt=1.0, probe_xy=None,
                  natural_frequency_hz: Optional[float] = None, source: str = 'matrix'):

@@ -46,8 +46,10 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
         ``bottom``), ``stress_concentration`` (Kt >= 1), ``extra_probes`` (flattened x, y in m),
         ``plate_youngs_modulus`` (Pa), ``plate_poisson``, (density:
         ``mount_params['component_density']``, kg/m^3),
-        ``plate_mesh_size`` (m). Missing keys take the defaults of
-        :data:`fatigue_node.pipeline.FATIGUE_SCHEMA`.
+        ``plate_mesh_size`` (m), ``stress_dynamics`` (``quasi_static`` | ``modal``),
+        ``modal_damping_ratio``, ``modal_cutoff_hz`` (Hz), ``modal_max_modes``,
+        ``modes_file`` (with ``influence_file``), ``dt`` (s, the force stream's period).
+        Missing keys take the defaults of :data:`fatigue_node.pipeline.FATIGUE_SCHEMA`.
     mount_params : mapping
         Validated ``mount_force`` section; keys used: ``component_footprint`` ([length_x,
         width_y] m), ``component_thickness`` (m), ``mount_positions`` (flattened x, y, z per
@@ -58,7 +60,9 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
     Returns
     -------
     StressModel
-        Columns ``fx_<m>, fy_<m>, fz_<m>`` in mount order. With ``plate_fe`` the stress
+        Columns ``fx_<m>, fy_<m>, fz_<m>`` in mount order; with ``stress_dynamics: modal`` a
+        :class:`fatigue_node.modal_stress.ModalStressModel` (stateful; a new instance per
+        call). With ``plate_fe`` the stress
         concentration applies to the 16 bolt-hole probes only (not to ``extra_probes``); with
         ``influence_file`` it applies to every probe of the file.
     """
@@ -114,4 +118,57 @@ def stress_model_from_params(fatigue_params: Mapping[str, Any],
         raise ParameterError('fatigue.surfaces',
                              'a surface present in the probe names (suffix _top / _bot)',
                              surfaces)
-    return model if mask.all() else model.select_probes(mask)
+    model = model if mask.all() else model.select_probes(mask)
+    return _with_dynamics(model, fp, mount_params, source)
+
+
+def _with_dynamics(model: StressModel, fp: Mapping[str, Any], mount_params: Mapping[str, Any],
+                   source: str) -> StressModel:
+    """``model`` itself (``stress_dynamics: quasi_static``) or the modal model on it."""
+    dynamics = _param(fp, FATIGUE_SCHEMA, 'stress_dynamics')
+    modes_file = _param(fp, FATIGUE_SCHEMA, 'modes_file')
+    if dynamics == 'quasi_static':
+        return model
+    if dynamics != 'modal':
+        raise ParameterError('fatigue.stress_dynamics', 'one of quasi_static, modal', dynamics)
+    from .modal_stress import ModalStressModel
+    max_modes = int(_param(fp, FATIGUE_SCHEMA, 'modal_max_modes'))
+    cutoff = float(_param(fp, FATIGUE_SCHEMA, 'modal_cutoff_hz'))
+    if source == 'plate_fe':
+        if modes_file:
+            raise ParameterError('fatigue.modes_file', 'empty with stress_source plate_fe (the '
+                                 'plate FE computes its own modes)', modes_file)
+        from . import plate_fe
+        mp = mount_params
+        basis = plate_fe.plate_modal_basis(
+            footprint=tuple(_param(mp, MOUNT_FORCE_SCHEMA, 'component_footprint')),
+            thickness=float(_param(mp, MOUNT_FORCE_SCHEMA, 'component_thickness')),
+            mount_positions=tuple(_param(mp, MOUNT_FORCE_SCHEMA, 'mount_positions')),
+            mount_names=tuple(_param(mp, MOUNT_FORCE_SCHEMA, 'mount_names')),
+            youngs_modulus=float(_param(fp, FATIGUE_SCHEMA, 'plate_youngs_modulus')),
+            poisson=float(_param(fp, FATIGUE_SCHEMA, 'plate_poisson')),
+            density=float(_param(mp, MOUNT_FORCE_SCHEMA, 'component_density')),
+            mesh_size=float(_param(fp, FATIGUE_SCHEMA, 'plate_mesh_size')),
+            extra_probes=tuple(_param(fp, FATIGUE_SCHEMA, 'extra_probes')),
+            mount_inset=float(_param(mp, MOUNT_FORCE_SCHEMA, 'mount_inset')),
+            bolt_diameter=float(_param(mp, MOUNT_FORCE_SCHEMA, 'bolt_diameter')),
+            bolt_head_diameter=float(_param(mp, MOUNT_FORCE_SCHEMA, 'bolt_head_diameter')),
+            max_modes=max_modes, cutoff_hz=cutoff)
+        f1 = model.natural_frequency_hz
+    else:
+        if not modes_file:
+            raise ParameterError('fatigue.modes_file', 'a CSV or NPZ modes file with '
+                                 'stress_dynamics modal and stress_source influence_file',
+                                 modes_file)
+        from .modes_io import read_modes
+        full = read_modes(modes_file)
+        f1 = float(full.frequencies_hz[0])
+        basis = full.truncated(max_modes, cutoff)
+        basis = basis.for_model(model.probe_names, model.force_channels, 'fatigue.modes_file')
+    return ModalStressModel(model.H / model.kt[:, None, None], model.probe_names,
+                            model.force_channels, basis,
+                            damping_ratio=float(_param(fp, FATIGUE_SCHEMA,
+                                                       'modal_damping_ratio')),
+                            dt=float(_param(fp, FATIGUE_SCHEMA, 'dt')), kt=model.kt,
+                            probe_xy=model.probe_xy, natural_frequency_hz=f1,
+                            source=model.source)

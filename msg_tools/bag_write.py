@@ -522,11 +522,16 @@ PIPELINE_TOPICS: Tuple[Tuple[str, str], ...] = (
     ('fatigue/stress', F64_BLOCK),
     ('fatigue/damage', F64_BLOCK),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+    ('viewer/markers', 'visualization_msgs/msg/MarkerArray'),
 )
 
 #: Topics whose publishers are best effort by contract (viewers, clock); the rest are reliable.
 BEST_EFFORT_TOPICS = frozenset({'clock', 'vehicle/odometry', 'mounts/wrench/fl',
                                 'mounts/wrench/fr', 'mounts/wrench/rl', 'mounts/wrench/rr'})
+
+#: Latched topics (transient-local publishers: the 3D scene, msg_tools.markers): the recorder
+#: subscribes transient local, so it gets the scene even when it was published before.
+LATCHED_TOPICS = frozenset({'viewer/markers'})
 
 #: The block stream the recorder acknowledges on pipeline/ack (it is the tail of the graph).
 DAMAGE_TOPIC = 'fatigue/damage'

@@ -31,6 +31,7 @@ NODE_SCHEMAS = {
     'mount_force': ('suspension_sim.component', 'MOUNT_FORCE_SCHEMA'),
     'fatigue': ('fatigue_node.pipeline', 'FATIGUE_SCHEMA'),
     'recorder': ('msg_tools.bag', 'RECORDER_SCHEMA'),
+    'imu_motion': ('suspension_sim.imu', 'IMU_MOTION_SCHEMA'),
 }
 
 #: Tolerance for quantities two sections must agree on (m, s).

@@ -90,3 +90,115 @@ def replay_bag(bag, params, start: str = 'body_motion', keep=(), progress=None,
         return pipeline.run(blocks(), progress=progress)
     except BlockError as exc:       # a stage's own check (time step, overlap)
         raise InputFileError(bag, f'replaying {topic}: {exc}') from None
+
+
+# --- IMU input: a sensor_msgs/Imu topic of any bag, or a logger CSV (docs/imu.md) -------------
+
+#: IMU samples fed to the stage per call (any split gives the same stream).
+IMU_CHUNK = 1024
+
+
+def imu_params(params_path: Optional[str] = None, overrides: Sequence[str] = ()):
+    """The parameters of an IMU replay: ``params_path`` (default: the packaged params file,
+    the thesis scenario) with ``overrides``; the ``imu_motion`` section sets the IMU's pose.
+    """
+    from .config import load_pipeline_params
+    if params_path is not None and not Path(params_path).exists():
+        raise InputFileError(params_path, 'no such params file')
+    return load_pipeline_params(params_path, overrides)
+
+
+def read_imu_bag(bag, topic: str) -> dict:
+    """The sensor_msgs/Imu messages on ``topic`` of a rosbag2 (MCAP or SQLite3) or ROS 1 bag,
+    read with ``rosbags.highlevel.AnyReader``, as arrays (:func:`suspension_sim.imu.
+    imu_message_rows`), in the bag's order (log time).
+
+    Raises
+    ------
+    InputFileError
+        Not a readable bag, no such topic (the message lists the bag's topics), or a topic of
+        another type.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from suspension_sim.imu import imu_message_rows
+    path = Path(bag)
+    if not path.exists():
+        raise InputFileError(path, 'no such bag')
+    want = topic if topic.startswith('/') else '/' + topic
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.LATEST)) as reader:
+            conns = [c for c in reader.connections if c.topic == want]
+            if not conns:
+                topics = sorted({c.topic for c in reader.connections})
+                raise InputFileError(path, f'no topic {want} (topics: {", ".join(topics)})')
+            types = {c.msgtype for c in conns}
+            if types - {'sensor_msgs/msg/Imu'}:
+                raise InputFileError(path, f'{want} is {", ".join(sorted(types))}, expected '
+                                     'sensor_msgs/msg/Imu')
+            msgs = [reader.deserialize(raw, c.msgtype)
+                    for c, _, raw in reader.messages(connections=conns)]
+    except InputFileError:
+        raise
+    except Exception as exc:        # rosbags' own errors: unreadable, foreign, corrupt
+        raise InputFileError(path, f'cannot read the bag with rosbags: {type(exc).__name__}: '
+                             f'{exc}') from None
+    if not msgs:
+        raise InputFileError(path, f'no messages on {want}')
+    return imu_message_rows(msgs)
+
+
+def imu_stage(params):
+    """The :class:`~suspension_sim.imu.ImuMotionStage` of ``params`` (its reference point: the
+    component CG of the ``mount_force`` section unless ``imu_motion.reference_point`` is set).
+    """
+    from suspension_sim.component import component_params_from_dict
+    from suspension_sim.imu import ImuMotionStage
+    cg = component_params_from_dict(params['mount_force'], params['vehicle_sim']).cg
+    return ImuMotionStage(params['imu_motion'], component_cg=cg)
+
+
+def imu_body_motion(stage, samples: dict) -> Iterator[Block]:
+    """The body-motion blocks of IMU ``samples`` (``read_imu_bag`` or ``read_imu_csv``
+    arrays), fed to ``stage`` in chunks of :data:`IMU_CHUNK`, the last partial block flushed.
+    """
+    stamped = 'stamp_ns' in samples
+    n = len(samples['stamp_ns'] if stamped else samples['t'])
+    for i in range(0, n, IMU_CHUNK):
+        s = slice(i, i + IMU_CHUNK)
+        if stamped:
+            yield from stage.process_stamped(samples['stamp_ns'][s], samples['f'][s],
+                                             samples['w'][s], samples['q'][s],
+                                             samples['q_valid'][s])
+        else:
+            yield from stage.process(samples['t'][s], samples['f'][s], samples['w'][s])
+    yield from stage.flush()
+
+
+def replay_imu(params, bag=None, topic: Optional[str] = None, csv=None, keep=(),
+               progress=None):
+    """Mount forces, stress and damage from IMU data: a bag's sensor_msgs/Imu ``topic`` or an
+    IMU ``csv``, through :class:`~suspension_sim.imu.ImuMotionStage` (the node's code) and
+    the downstream stages from body motion.
+
+    Returns
+    -------
+    (PipelineResult, dict)
+        The result (summary as any replay) and the IMU stage's report (rate, filter, gaps,
+        dropped samples, bias).
+    """
+    from suspension_sim.imu import read_imu_csv
+    if (bag is None) == (csv is None):
+        raise InputFileError(bag or csv or '-', 'give a bag with an IMU topic or an IMU CSV')
+    source = csv if csv is not None else bag
+    samples = read_imu_csv(csv) if csv is not None else read_imu_bag(bag, topic)
+    stage = imu_stage(params)
+    pipeline = OfflinePipeline(params, start='body_motion', keep=keep)
+    try:
+        result = pipeline.run(imu_body_motion(stage, samples), progress=progress)
+    except BlockError as exc:
+        raise InputFileError(source, f'replaying the IMU stream: {exc}') from None
+    report = stage.report()
+    result.summary.setdefault('stream', {})['imu'] = report
+    return result, report

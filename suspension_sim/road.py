@@ -42,6 +42,15 @@ is the left phase plus ``+-arccos(rho(n))`` (random sign) so that the left/right
 
 for track width ``b`` [m] (``rho = x K_1(x)`` for w = 2). The magnitude-squared coherence that
 :func:`scipy.signal.coherence` estimates is ``rho**2``.
+
+Measured profiles (``input: file``)
+-----------------------------------
+:class:`MeasuredProfile` reads a CSV ``distance_m,left_m[,right_m]`` (:func:`read_profile_csv`;
+errors name the row) and is linear between its rows. The wheels sample it through the same
+road coordinate ``xi`` as the synthetic road, at profile distance ``xi + d_0 + L``: the rear
+axle starts on the first row ``d_0``, the front axle ``L`` further on, and the run must end
+before the front axle leaves the last row (checked when the source is built).
+:mod:`suspension_sim.road_classify` classifies such a profile (ISO 8608 fit, IRI).
 """
 from __future__ import annotations
 
@@ -62,7 +71,7 @@ __all__ = [
     'iso8608_gd_n0', 'iso8608_class_limits', 'displacement_psd', 'displacement_psd_omega',
     'csp_to_gd_n0', 'thesis_psd', 'band_variance', 'isotropic_coherence',
     'octave_band_edges', 'road_geometry_from_vehicle', 'SpeedProfile', 'RandomRoadField',
-    'RoadProfileSource',
+    'RoadProfileSource', 'MeasuredProfile', 'read_profile_csv', 'PROFILE_HEADER',
 ]
 
 #: ISO 8608 reference spatial frequency n0 [cycles/m].
@@ -92,7 +101,9 @@ CHANNELS = ('t', 'z_fl', 'z_fr', 'z_rl', 'z_rr', 'zd_fl', 'zd_fr', 'zd_rl', 'zd_
 _FIELD_ORIGIN_M = -50.0
 _STATE_VERSION = 1
 
-INPUTS = ('random', 'step', 'ramp', 'bump', 'pothole', 'sweep', 'thesis_steps')
+INPUTS = ('random', 'step', 'ramp', 'bump', 'pothole', 'sweep', 'thesis_steps', 'file')
+#: Header of a measured longitudinal profile CSV (``input: file``; the right track optional).
+PROFILE_HEADER = 'distance_m,left_m,right_m'
 TWO_TRACK_MODES = ('identical', 'independent', 'correlated')
 
 ROAD_PROFILE_SCHEMA = ParamSchema('road_profile', (
@@ -120,8 +131,14 @@ ROAD_PROFILE_SCHEMA = ParamSchema('road_profile', (
     Param('two_track', 'correlated', 'left/right tracks: identical (thesis, ergodic), '
           'independent, or correlated (isotropic coherence for track_width)',
           choices=TWO_TRACK_MODES),
-    Param('input', 'random', 'road input: ISO random road or a deterministic validation input',
-          choices=INPUTS),
+    Param('input', 'random', 'road input: ISO random road, a deterministic validation input, '
+          'or file (a measured longitudinal profile, profile_file)', choices=INPUTS),
+    Param('profile_file', '', 'input file: CSV of a measured longitudinal profile, header '
+          'distance_m,left_m[,right_m] (m; distances strictly increasing; one track = both), '
+          'relative to the working directory; the rear axle starts on its first row'),
+    Param('profile_detrend', 'linear', 'input file: removed from each track before driving: '
+          'linear (least-squares line: datum and grade), mean, or none',
+          choices=('linear', 'mean', 'none')),
     Param('amplitude', 0.1, 'height of step/ramp/bump, depth of pothole, amplitude of sweep',
           'm', min=0.0, max=1.0),
     Param('event_position', 10.0, 'distance the front axle travels before the event starts',
@@ -560,6 +577,176 @@ class RandomRoadField:
         return res[0][0], res[1][0], res[0][1], res[1][1]
 
 
+# --------------------------------------------------------------------------- measured profile
+
+
+def read_profile_csv(path) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], np.ndarray]:
+    """Read a measured longitudinal profile CSV (``input: file``).
+
+    Format: lines starting with ``#`` and blank lines are skipped; the first other line is the
+    header, two or three column names (documented as :data:`PROFILE_HEADER`,
+    ``distance_m,left_m[,right_m]``); then one row per point: distance along the road [m]
+    (strictly increasing), left-track elevation [m], optionally right-track elevation [m].
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    distance, left : ndarray, shape (n,)
+        Distances [m] and left elevations [m].
+    right : ndarray or None
+        Right elevations [m] (None: a one-track file).
+    lines : ndarray of int, shape (n,)
+        The file line number (1-based) of each row, for error messages.
+
+    Raises
+    ------
+    InputFileError
+        A missing or unreadable file, a missing header, a row with the wrong number of fields,
+        a field that is not a number, NaN or infinity, or a distance not greater than the
+        previous row's: one line naming the row (``row N (line L)``).
+    """
+    from msg_tools.errors import InputFileError
+
+    try:
+        with open(path, 'r', encoding='utf-8') as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(path, f'cannot read the profile ({exc.__class__.__name__}: '
+                             f'{exc})') from None
+    header = None
+    rows, lines = [], []
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith('#'):
+            continue
+        fields = [f.strip() for f in line.split(',')]
+        if header is None:
+            try:
+                [float(f) for f in fields]
+            except ValueError:
+                header = fields
+                if len(header) not in (2, 3):
+                    raise InputFileError(path, f'line {number}: header {line!r}: expected 2 or '
+                                         f'3 columns ({PROFILE_HEADER})') from None
+                continue
+            raise InputFileError(path, f'line {number}: expected the header '
+                                 f'{PROFILE_HEADER!r} (right_m optional), got numbers')
+        row = len(rows) + 1
+        if len(fields) != len(header):
+            raise InputFileError(path, f'row {row} (line {number}): expected {len(header)} '
+                                 f'fields ({",".join(header)}), got {len(fields)}')
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise InputFileError(path, f'row {row} (line {number}): expected numbers, got '
+                                 f'{line!r}') from None
+        rows.append(values)
+        lines.append(number)
+    if header is None or len(rows) < 2:
+        raise InputFileError(path, f'expected a header {PROFILE_HEADER!r} and at least 2 rows, '
+                             f'got {len(rows)} row(s)')
+    data = np.asarray(rows, dtype=float)
+    lines = np.asarray(lines, dtype=np.int64)
+    bad = np.nonzero(~np.isfinite(data).all(axis=1))[0]
+    if bad.size:
+        i = int(bad[0])
+        col = header[int(np.nonzero(~np.isfinite(data[i]))[0][0])]
+        raise InputFileError(path, f'row {i + 1} (line {lines[i]}): {col} is not finite '
+                             f'({data[i].tolist()}); expected finite numbers in m')
+    step = np.diff(data[:, 0])
+    bad = np.nonzero(~(step > 0))[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputFileError(path, f'row {i + 1} (line {lines[i]}): distance '
+                             f'{float(data[i, 0])!r} m is not greater than the previous '
+                             f'row\'s {float(data[i - 1, 0])!r} m (distances must increase '
+                             'strictly)')
+    right = data[:, 2].copy() if data.shape[1] == 3 else None
+    return data[:, 0].copy(), data[:, 1].copy(), right, lines
+
+
+def _detrend(d: np.ndarray, z: np.ndarray, how: str) -> np.ndarray:
+    if how == 'none':
+        return z
+    if how == 'mean':
+        return z - z.mean()
+    dc = d - d.mean()
+    slope = float(np.dot(dc, z - z.mean()) / np.dot(dc, dc))
+    return z - z.mean() - slope * dc
+
+
+class MeasuredProfile:
+    """A measured two-track profile as a function of distance: linear between the rows (pure).
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV (:func:`read_profile_csv`); a one-track file drives both tracks.
+    detrend : {'linear', 'mean', 'none'}
+        Removed from each track (least-squares line, mean, nothing).
+
+    Attributes
+    ----------
+    distance, left, right : ndarray
+        Distances [m] and the (detrended) elevations [m] of both tracks.
+    lines : ndarray of int
+        File line of each row.
+    two_tracks : bool
+        True if the file has a right column.
+    digest : str
+        SHA-256 of the file's bytes (part of the source's state fingerprint).
+    """
+
+    def __init__(self, path, detrend: str = 'linear'):
+        self.path = str(path)
+        d, left, right, lines = read_profile_csv(path)
+        self.two_tracks = right is not None
+        self.distance, self.lines = d, lines
+        self.left = _detrend(d, left, detrend)
+        self.right = _detrend(d, right, detrend) if right is not None else self.left
+        self._slope_l = np.diff(self.left) / np.diff(d)
+        self._slope_r = np.diff(self.right) / np.diff(d) if right is not None else self._slope_l
+        with open(path, 'rb') as fh:
+            self.digest = hashlib.sha256(fh.read()).hexdigest()[:16]
+
+    @property
+    def start(self) -> float:
+        return float(self.distance[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.distance[-1])
+
+    @property
+    def spacing_range(self) -> Tuple[float, float]:
+        """Smallest and largest row spacing [m]."""
+        step = np.diff(self.distance)
+        return float(step.min()), float(step.max())
+
+    def evaluate(self, u, release: bool = False):
+        """Elevations and slopes of both tracks at profile distances ``u`` [m].
+
+        Linear interpolation between rows; the slope is that of the row interval holding
+        ``u`` (at a row, the interval after it). A pure function of ``u`` (``release`` is
+        accepted for the :class:`RandomRoadField` interface and ignored).
+
+        Returns
+        -------
+        z_left, z_right, dz_left, dz_right : ndarray
+            Elevations [m] and slopes dz/du [-].
+        """
+        u = np.asarray(u, dtype=float)
+        d = self.distance
+        i = np.clip(np.searchsorted(d, u, side='right') - 1, 0, d.size - 2)
+        tau = u - d[i]
+        dl, dr = self._slope_l[i], self._slope_r[i]
+        return self.left[i] + dl * tau, self.right[i] + dr * tau, dl, dr
+
+
 # --------------------------------------------------------------------------- events
 
 
@@ -621,7 +808,8 @@ class RoadProfileSource:
     excited_band_hz : tuple of float
         Temporal frequency band [Hz] the run excites: ``(n_min v_min, n_max v_max)`` for the
         random road, ``(f_start, f_end)`` (at the actual speeds) for the sweep, ``(0, 1/(2 dt))``
-        for steps, ramps, bumps and potholes.
+        for steps, ramps, bumps and potholes, ``(v_min / length, min(1/(2 dt), v_max /
+        (2 x largest row spacing)))`` for a measured profile.
     """
 
     channels = CHANNELS
@@ -671,13 +859,54 @@ class RoadProfileSource:
                                      f'a sweep below 1/(2 dt) = {nyquist:g} Hz at the speeds '
                                      'driven', p['sweep_f_end_hz'])
             self.excited_band_hz = (f_lo, f_hi)
+        elif kind == 'file':
+            self.field = self._measured_profile(p, v_min, v_max, nyquist)
         else:
             self.excited_band_hz = (0.0, nyquist)
         self._next = 0
+        fingerprinted = {k: v for k, v in p.items() if k not in (
+            'block_size', 'real_time_factor', 'max_blocks_in_flight', 'flow_consumers')}
+        if kind == 'file':      # the profile's content, not only its path
+            fingerprinted['profile_digest'] = self.field.digest
+        else:                   # the synthetic road's fingerprint as before the file input
+            for key in ('profile_file', 'profile_detrend'):
+                fingerprinted.pop(key, None)
         self._fingerprint = hashlib.sha256(
-            json.dumps({k: v for k, v in p.items() if k not in (
-                'block_size', 'real_time_factor', 'max_blocks_in_flight', 'flow_consumers')},
-                sort_keys=True, default=list).encode()).hexdigest()[:16]
+            json.dumps(fingerprinted, sort_keys=True, default=list).encode()).hexdigest()[:16]
+
+    def _measured_profile(self, p: dict, v_min: float, v_max: float,
+                          nyquist: float) -> 'MeasuredProfile':
+        """The ``input: file`` profile, checked to cover the whole run.
+
+        The rear axle starts on the first row (road coordinate ``xi = -wheelbase``), the front
+        axle ``wheelbase`` further on; the front axle must stay on the profile until the last
+        sample.
+        """
+        from msg_tools.errors import InputFileError
+
+        if not p['profile_file']:
+            raise ParameterError('road_profile.profile_file', 'the path of a profile CSV '
+                                 f'({PROFILE_HEADER}) with input: file', p['profile_file'])
+        if self.total_samples is None:
+            raise ParameterError('road_profile.duration', 'a finite duration (> 0 s) with '
+                                 'input: file (a file has an end)', self.duration)
+        prof = MeasuredProfile(p['profile_file'], p['profile_detrend'])
+        t_last = max(self.total_samples - 1, 0) * self.dt
+        travelled = float(self.speed.distance(t_last))
+        need = self.wheelbase + travelled
+        if prof.start + need > prof.end:
+            raise InputFileError(
+                p['profile_file'], f'row {prof.distance.size} (line {prof.lines[-1]}), the '
+                f'last, is at {prof.end:g} m: the profile covers {prof.end - prof.start:g} m '
+                f'from {prof.start:g} m, the run needs {need:g} m (wheelbase '
+                f'{self.wheelbase:g} m + {travelled:g} m driven in {t_last:g} s); shorten '
+                'road_profile.duration or use a longer profile')
+        self._xi_offset = prof.start + self.wheelbase
+        # Wavelengths from the profile's length to twice its largest row spacing, at the
+        # speeds driven (the rows are linearly interpolated; no content is added between them).
+        lo, hi = prof.spacing_range
+        self.excited_band_hz = (v_min / (prof.end - prof.start), min(nyquist, v_max / (2 * hi)))
+        return prof
 
     # ----------------------------------------------------------------- streaming
     @property
@@ -721,7 +950,9 @@ class RoadProfileSource:
         v = self.speed.speed(t)
         xi = np.concatenate([s, s - self.wheelbase])      # front then rear axle
         m = t.size
-        if self.field is not None:
+        if p['input'] == 'file':    # profile distance = xi + first row + wheelbase
+            zl, zr, dl, dr = self.field.evaluate(xi + self._xi_offset)
+        elif self.field is not None:
             zl, zr, dl, dr = self.field.evaluate(xi, release=True)
         else:
             ze, de = _event_field(p, xi)

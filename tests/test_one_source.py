@@ -111,7 +111,7 @@ def test_graph_nodes_are_node_executables():
     from suspension_sim.road import ROAD_PROFILE_SCHEMA
     graph = _literal(REPO / 'msg_tools' / 'nodes' / 'flow.py', 'PIPELINE_NODES')
     assert set(graph) <= set(node_entry_points())
-    assert set(node_entry_points()) - set(graph) == {'replay'}
+    assert set(node_entry_points()) - set(graph) == {'replay', 'imu_motion', 'scene_markers'}
     assert ROAD_PROFILE_SCHEMA['wait_for'].default == graph[1:]
     assert 'PIPELINE_NODES' in (REPO / 'suspension_fatigue' / 'nodes' / 'graph.py').read_text()
 

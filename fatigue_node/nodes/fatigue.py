@@ -1,7 +1,9 @@
 """``fatigue`` node: mount forces in, stress -> streaming rainflow -> Miner damage out.
 
 A thin adapter around :class:`fatigue_node.pipeline.FatigueStage` (the code path offline replay
-and the CLI use too, so a live run and a replay give the same numbers).
+and the CLI use too, so a live run and a replay give the same numbers), with the shared
+stream-node helpers (:mod:`msg_tools.nodes.common`, :mod:`msg_tools.nodes.flow`) and the
+checkpoint files of :mod:`fatigue_node.checkpoint`.
 
 Topics (subscribed)
 -------------------
@@ -22,10 +24,10 @@ Topics (published)
     dropped messages, gaps, a checkpoint problem, or the S-N extrapolation flag: every cycle
     below the knee of a curve that still damages there) / ERROR (damage >=
     ``consumed_life_error``); values max_damage, worst_probe, min_life_h, blocks, samples,
-    dropped, gaps, missing_samples, last_t_s, checkpoint_file, resumed_from_t_s, last_error,
-    and the margins of the component (``docs/fatigue.md``): equivalent_amplitude_mpa, n_ref,
-    max_amplitude_mpa, knee_amplitude_mpa, margin, verdict, sn_extrapolated,
-    validity_sn_extrapolation (``ok`` or ``WARN: <advice>``).
+    dropped, gaps, missing_samples, overlaps, last_t_s, checkpoint_file, resumed_from_t_s,
+    last_error, and the margins of the component (``docs/fatigue.md``):
+    equivalent_amplitude_mpa, n_ref, max_amplitude_mpa, knee_amplitude_mpa, margin, verdict,
+    sn_extrapolated, validity_sn_extrapolation (``ok`` or ``WARN: <advice>``).
 ``pipeline/ack`` (diagnostic_msgs/KeyValue, RELIABLE, KEEP_LAST 64)
     ``fatigue`` = time of the last sample processed, after each block (flow control).
 
@@ -52,15 +54,11 @@ logged (throttled), counted and reported on /diagnostics; the node keeps running
 from __future__ import annotations
 
 import sys
-
-import json
-import os
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import numpy as np
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -68,9 +66,10 @@ from std_srvs.srv import Trigger
 from msg_tools.blocks import from_block, to_block
 from msg_tools.errors import StateError, SuspensionFatigueError
 from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
-                                    PIPELINE_QOS)
+                                    PIPELINE_QOS, StreamHealth, StreamNodeMixin)
 from msg_tools.nodes.flow import AckPublisher
 from msg_tools.nodes.ros_params import declare_schema
+from fatigue_node import checkpoint
 from fatigue_node.pipeline import FATIGUE_SCHEMA, FatigueStage
 
 NODE_NAME = 'fatigue'
@@ -88,7 +87,7 @@ def _mount_section(params: Mapping[str, Any], mount_params: Optional[Mapping[str
     return MOUNT_FORCE_SCHEMA.validate({})
 
 
-class FatigueNode(Node):
+class FatigueNode(StreamNodeMixin, Node):
     """Streaming fatigue damage of the component's probes from the mount forces.
 
     Parameters
@@ -101,6 +100,8 @@ class FatigueNode(Node):
     mount_params : mapping, optional
         The validated ``mount_force`` section (else ``mount_params_file`` or its defaults).
     """
+
+    INPUT_LABEL = 'forces block'
 
     def __init__(self, context=None, parameter_overrides=None, stress_model=None,
                  mount_params: Optional[Mapping[str, Any]] = None):
@@ -126,15 +127,15 @@ class FatigueNode(Node):
                                                     _mount_section(self.params, mount_params))
         self.stage = FatigueStage(self.params, stress_model)
         self.dt = self.params['dt']
-        self.dropped = 0
-        self.last_error = ''
         self.resumed_from_t: Optional[float] = None
         self.checkpoint_path = Path(self.params['checkpoint_file']) \
             if self.params['checkpoint_file'] else None
-        self._dirty = False
-        self._status = None
-        self._acked_t: Optional[float] = None
-        self._restore()
+        restore_error = self._restore()
+        # The stage tracks (and checkpoints) its stream's continuity and refuses overlaps
+        # itself: the health reports that tracker, with counters from the restored state.
+        self.health = StreamHealth(self.dt, continuity=self.stage.continuity)
+        self.health.resume(self.stage.continuity.blocks, self.stage.samples, self.stage.last_t)
+        self.health.last_error = restore_error
         self._pub = self.create_publisher(Float64MultiArray, 'fatigue/damage', PIPELINE_QOS)
         self._stress_pub = (self.create_publisher(Float64MultiArray, 'fatigue/stress',
                                                   PIPELINE_QOS)
@@ -155,35 +156,29 @@ class FatigueNode(Node):
         self.get_logger().info(f'{NODE_NAME} ready')
 
     # ------------------------------------------------------------------ checkpoints
-    def _restore(self) -> None:
+    def _restore(self) -> str:
+        """Restore ``checkpoint_file`` if it exists; the problem ('' if none)."""
         if self.checkpoint_path is None or not self.checkpoint_path.exists():
-            return
+            return ''
         try:
-            state = json.loads(self.checkpoint_path.read_text())
-            self.stage.set_state(state)
+            self.stage.set_state(checkpoint.read_checkpoint(self.checkpoint_path))
         except (OSError, ValueError, KeyError, TypeError, StateError) as exc:
             # Start fresh but say so loudly: the previous damage is not included.
-            self.last_error = f'checkpoint {self.checkpoint_path} not restored: {exc}'
-            self.get_logger().error(self.last_error)
+            error = f'checkpoint {self.checkpoint_path} not restored: {exc}'
+            self.get_logger().error(error)
             self.stage = FatigueStage(self.params, self.stage.stress_model)
-            return
+            return error
         self.resumed_from_t = self.stage.last_t
         self.get_logger().info(
             f'{NODE_NAME}: restored {self.checkpoint_path} ({self.stage.samples} samples, '
             f'resume after t={self.resumed_from_t} s)')
+        return ''
 
     def write_checkpoint(self) -> Path:
         """Write the state atomically (temporary file + rename); return the path."""
         if self.checkpoint_path is None:
             raise StateError('fatigue.checkpoint_file is empty: nowhere to write the state')
-        path = self.checkpoint_path
-        tmp = path.with_name(path.name + '.tmp')
-        text = json.dumps(self.stage.get_state())
-        with open(tmp, 'w') as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        path = checkpoint.write_checkpoint(self.checkpoint_path, self.stage.get_state())
         self._dirty = False
         return path
 
@@ -193,7 +188,7 @@ class FatigueNode(Node):
         try:
             self.write_checkpoint()
         except OSError as exc:
-            self.last_error = f'checkpoint failed: {exc}'
+            self.health.last_error = f'checkpoint failed: {exc}'
             self.get_logger().error(self.last_error, throttle_duration_sec=LOG_THROTTLE)
 
     def snapshot_callback(self, request, response):
@@ -210,20 +205,6 @@ class FatigueNode(Node):
         return response
 
     # ------------------------------------------------------------------ stream
-    def _drop(self, reason: str, t_last: Optional[float] = None) -> None:
-        self.dropped += 1
-        self.last_error = reason
-        self.get_logger().warning(f'dropped forces block: {reason}',
-                                  throttle_duration_sec=LOG_THROTTLE)
-        # A dropped block is handled too: ack it so the source's window does not stall.
-        if t_last is not None and (self._acked_t is None or t_last > self._acked_t):
-            self._ack_t(t_last)
-        self._update_status()
-
-    def _ack_t(self, t: float) -> None:
-        self._acked_t = t
-        self._ack.ack(t)
-
     def forces_callback(self, msg: Float64MultiArray) -> None:
         """Convert, run the stage, publish damage (and stress), ack."""
         try:
@@ -234,39 +215,56 @@ class FatigueNode(Node):
         try:
             out = self.stage.process(block)
         except SuspensionFatigueError as exc:
-            self._drop(str(exc), float(block.t[-1]))
+            # A refused block is handled too: ack it so the source's window does not stall.
+            t_last = float(block.t[-1])
+            if self._ack.last_t is None or t_last > self._ack.last_t:
+                self._ack.ack(t_last)
+            self._drop(str(exc))
             return
         self._dirty = True
         self._pub.publish(to_block(out, None))
         if self._stress_pub is not None:
             self._stress_pub.publish(to_block(self.stage.last_stress_block, None))
-        self._ack_t(float(block.t[-1]))
+        self._ack.ack(float(block.t[-1]))
+        self.health.processed(block)
         self._update_status()
 
     # ------------------------------------------------------------------ diagnostics
+    def _stream_trouble(self) -> bool:
+        c = self.continuity
+        return bool(self.dropped or c.gaps or c.overlaps or self.last_error)
+
     def _level(self, margins: Optional[dict] = None) -> bytes:
         D = float(np.max(self.stage.last_provisional))
         if D >= self.params['consumed_life_error']:
             return DiagnosticStatus.ERROR
-        c = self.stage.continuity
-        if D >= self.params['consumed_life_warn'] or self.dropped or c.gaps or c.overlaps \
-                or self.last_error:
+        if D >= self.params['consumed_life_warn'] or self._stream_trouble():
             return DiagnosticStatus.WARN
-        if c.blocks:
+        if self.continuity.blocks:
             m = self.stage.current_margins() if margins is None else margins
             if not m['sn_extrapolation']['ok']:
                 return DiagnosticStatus.WARN
         return DiagnosticStatus.OK
 
     def _update_status(self) -> None:
-        status = (self._level(), self.dropped, self.stage.continuity.gaps)
-        if status != self._status:
-            self._status = status
+        # The consumed life and the S-N flag change the level too, not only the stream.
+        if self.health.changed(self._level()):
             self._publish_diagnostics()
+
+    def _message(self, level: bytes, D: float, sn_flag: dict) -> str:
+        c = self.continuity
+        if level == DiagnosticStatus.ERROR:
+            return f'consumed life {D:.3g} >= {self.params["consumed_life_error"]:g}'
+        if D >= self.params['consumed_life_warn']:
+            return f'consumed life {D:.3g} >= {self.params["consumed_life_warn"]:g}'
+        if level == DiagnosticStatus.WARN and not self._stream_trouble():
+            return f'S-N extrapolation: {sn_flag["advice"]}'
+        if level == DiagnosticStatus.WARN:
+            return f'{self.dropped} dropped, {c.gaps} gap(s): {self.last_error}'
+        return 'running' if c.blocks else 'waiting for mount forces'
 
     def _publish_diagnostics(self) -> None:
         st = self.stage
-        c = st.continuity
         prov = st.last_provisional
         worst = int(np.argmax(prov))
         D = float(prov[worst])
@@ -274,37 +272,22 @@ class FatigueNode(Node):
         margins = st.current_margins()
         sn_flag = margins['sn_extrapolation']
         level = self._level(margins)
-        if level == DiagnosticStatus.ERROR:
-            message = f'consumed life {D:.3g} >= {self.params["consumed_life_error"]:g}'
-        elif D >= self.params['consumed_life_warn']:
-            message = f'consumed life {D:.3g} >= {self.params["consumed_life_warn"]:g}'
-        elif level == DiagnosticStatus.WARN and not (self.dropped or c.gaps or c.overlaps or
-                                                     self.last_error):
-            message = f'S-N extrapolation: {sn_flag["advice"]}'
-        elif level == DiagnosticStatus.WARN:
-            message = f'{self.dropped} dropped, {c.gaps} gap(s): {self.last_error}'
-        else:
-            message = 'running' if c.blocks else 'waiting for mount forces'
-        status = DiagnosticStatus(level=level, name=NODE_NAME, message=message,
-                                  hardware_id='component')
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('max_damage', D), ('worst_probe', st.probe_names[worst]), ('min_life_h', life_h),
-            ('blocks', c.blocks), ('samples', st.samples), ('dropped', self.dropped),
-            ('gaps', c.gaps), ('missing_samples', c.missing_samples),
-            ('last_t_s', st.last_t), ('checkpoint_file', self.checkpoint_path or ''),
-            ('resumed_from_t_s', self.resumed_from_t), ('last_error', self.last_error),
-            ('equivalent_amplitude_mpa', margins['equivalent_amplitude_mpa']),
-            ('n_ref', margins['n_ref']), ('max_amplitude_mpa', margins['max_amplitude_mpa']),
-            ('knee_amplitude_mpa', margins['knee_amplitude_mpa']),
-            ('margin', margins['margin']), ('verdict', margins['verdict']),
-            ('sn_extrapolated', margins['sn_extrapolated']),
-            ('validity_sn_extrapolation', 'n/a (no data yet)' if not c.blocks else
-             'ok' if sn_flag['ok'] else f'WARN: {sn_flag["advice"]}'),
-            # Writer-side matching (a multi-process runner starts the source on these).
-            ('matched_fatigue/damage', self._pub.get_subscription_count()),
-            ('matched_pipeline/ack', self._ack.matched))]
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg = self.health.diagnostics(
+            NODE_NAME, 'component', 'mount forces', self.get_clock().now().to_msg(),
+            (('max_damage', D), ('worst_probe', st.probe_names[worst]), ('min_life_h', life_h),
+             ('checkpoint_file', self.checkpoint_path or ''),
+             ('resumed_from_t_s', self.resumed_from_t),
+             *((k, margins[k]) for k in ('equivalent_amplitude_mpa', 'n_ref',
+                                         'max_amplitude_mpa', 'knee_amplitude_mpa', 'margin',
+                                         'verdict', 'sn_extrapolated')),
+             ('validity_sn_extrapolation', 'n/a (no data yet)' if not self.continuity.blocks
+              else 'ok' if sn_flag['ok'] else f'WARN: {sn_flag["advice"]}'),
+             # Writer-side matching (a multi-process runner starts the source on these).
+             ('matched_fatigue/damage', self._pub.get_subscription_count()),
+             ('matched_pipeline/ack', self._ack.matched)))
+        status = msg.status[0]
+        status.level = level
+        status.message = self._message(level, D, sn_flag)
         self._diag_pub.publish(msg)
 
     def destroy_node(self):
@@ -319,7 +302,7 @@ class FatigueNode(Node):
 
 
 def main(args=None):
-    """Run the ``fatigue`` node (``ros2 run suspension_fatigue fatigue``); returns the exit code."""
+    """Run the ``fatigue`` node (``ros2 run suspension_fatigue fatigue``); the exit code."""
     from msg_tools.nodes.main import run_node
     return run_node(FatigueNode, 'fatigue', args)
 

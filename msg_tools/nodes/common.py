@@ -33,10 +33,19 @@ class StreamHealth:
 
     Blocks that go back in time (samples already processed: a streaming state cannot rewind)
     are refused; gaps are accepted and counted (the block is processed, the gap reported).
+
+    Parameters
+    ----------
+    dt : float
+        Time step [s] of the stream.
+    continuity : StreamContinuity, optional
+        The tracker to report; default a new one, which :meth:`admit` keeps. A stage that
+        tracks its own input's continuity (and checkpoints it, e.g. the fatigue stage) passes
+        its tracker and refuses overlaps itself; the node then skips :meth:`admit`.
     """
 
-    def __init__(self, dt: float):
-        self.continuity = StreamContinuity(dt)
+    def __init__(self, dt: float, continuity: Optional[StreamContinuity] = None):
+        self.continuity = StreamContinuity(dt) if continuity is None else continuity
         self.dt = dt
         self.blocks = 0
         self.samples = 0
@@ -73,9 +82,19 @@ class StreamHealth:
         return DiagnosticStatus.WARN if (self.dropped or c.gaps or c.overlaps) else \
             DiagnosticStatus.OK
 
-    def changed(self) -> bool:
-        """True once per change of (level, dropped, gaps): time to publish diagnostics."""
-        key = (self.level, self.dropped, self.continuity.gaps)
+    def resume(self, blocks: int, samples: int, last_t: Optional[float]) -> None:
+        """Start the counters from a restored state (blocks and samples already processed)."""
+        self.blocks = int(blocks)
+        self.samples = int(samples)
+        self.last_t = last_t
+
+    def changed(self, level: Optional[bytes] = None) -> bool:
+        """True once per change of (level, dropped, gaps): time to publish diagnostics.
+
+        ``level`` is the node's own level when it has more to report than the stream's
+        (default :attr:`level`).
+        """
+        key = (self.level if level is None else level, self.dropped, self.continuity.gaps)
         if key == self._reported:
             return False
         self._reported = key
@@ -119,6 +138,11 @@ class StreamNodeMixin:
     @property
     def dropped(self) -> int:
         return self.health.dropped
+
+    @property
+    def last_error(self) -> str:
+        """The last problem reported (a dropped message, a gap, ...; '' if none)."""
+        return self.health.last_error
 
     def _drop(self, reason: str) -> None:
         """Count, log (throttled) and report a dropped input message."""

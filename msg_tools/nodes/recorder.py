@@ -31,7 +31,8 @@ Topics
 ------
 Subscribed (``topics`` parameter; default every topic of docs/architecture.md):
     pipeline block streams (std_msgs/Float64MultiArray) and /diagnostics: RELIABLE, KEEP_LAST 64;
-    /clock, vehicle/odometry, mounts/wrench/*: BEST_EFFORT, KEEP_LAST 64.
+    /clock, vehicle/odometry, mounts/wrench/*: BEST_EFFORT, KEEP_LAST 64;
+    viewer/markers (the latched 3D scene, docs/foxglove.md): RELIABLE, TRANSIENT_LOCAL.
     The QoS is then adapted to the publishers actually present (a best-effort publisher on a
     contract-reliable topic, transient-local publishers), and the publishers' offered QoS is
     stored in the bag. A topic of unknown type is subscribed once a publisher is discovered.
@@ -72,8 +73,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
-from msg_tools.bag_write import BEST_EFFORT_TOPICS, DAMAGE_TOPIC, RECORDER_SCHEMA, BagWriter, \
-    parse_topic_entry, qos_profile
+from msg_tools.bag_write import BEST_EFFORT_TOPICS, DAMAGE_TOPIC, LATCHED_TOPICS, \
+    RECORDER_SCHEMA, BagWriter, parse_topic_entry, qos_profile
 from msg_tools.bag_write import qos_profile as _qos_profile
 from msg_tools.blocks import from_block
 from msg_tools.cdr import decode_float64_multi_array
@@ -135,9 +136,12 @@ def qos_to_dict(qos) -> dict:
 def contract_qos(name: str) -> QoSProfile:
     """Subscription QoS of a topic by contract (see module docstring)."""
     best_effort = name.lstrip('/') in BEST_EFFORT_TOPICS
+    latched = name.lstrip('/') in LATCHED_TOPICS
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
                       reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
-                      else ReliabilityPolicy.RELIABLE)
+                      else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
 
 def adapted_qos(publisher_qos: List[QoSProfile]) -> QoSProfile:

@@ -1,8 +1,15 @@
-"""Generate a road profile under the four wheels and write it as CSV (ISO 8608 random road or a
-deterministic validation input), with an optional spectral self-check (--json) and plot.
+"""Generate a road profile under the four wheels and write it as CSV (ISO 8608 random road,
+a deterministic validation input or a measured profile file), with an optional spectral
+self-check (--json) and plot; or classify a measured profile (``road classify``).
 
 Example: suspension-fatigue road --class C --speed-kmh 60 --duration 600 --dt 0.001 --seed 1
          --out road.csv --json --plot road.png
+         suspension-fatigue road classify PROFILE.csv --plot psd.png --json
+
+``road classify PROFILE.csv``: the ISO 8608 displacement PSD fit of each track (Gd(n0) at
+n0 = 0.1 cycles/m, waviness w, class A-H, the fit band; Welch) and the IRI (ASTM E1926
+reference quarter car, m/km) of a CSV with the header distance_m,left_m[,right_m]
+(docs/road.md, "Measured profiles").
 
 Parameters come from the road_profile schema: its defaults, then the road_profile section of
 --params FILE (wheelbase and track width from the file's vehicle_sim corners unless the
@@ -19,7 +26,8 @@ from pathlib import Path
 from msg_tools.errors import ParameterError
 
 NAME = 'road'
-HELP = 'write an ISO 8608 road profile (four wheels, elevations and rates) to CSV'
+HELP = ('write a road profile (four wheels, elevations and rates) to CSV; road classify: '
+        'ISO 8608 class and IRI of a measured profile')
 ORDER = 30
 
 HEADER = 't,z_fl,z_fr,z_rl,z_rr,zd_fl,zd_fr,zd_rl,zd_rr'
@@ -31,6 +39,7 @@ _OPTIONS = {
     'two_track': 'two_track', 'input': 'input', 'amplitude': 'amplitude',
     'event_position': 'event_position', 'event_length': 'event_length',
     'wheelbase': 'wheelbase', 'track_width': 'track_width', 'n_min': 'n_min', 'n_max': 'n_max',
+    'profile_file': 'profile_file',
 }
 
 
@@ -64,6 +73,18 @@ def add_arguments(parser):
     parser.add_argument('--out', default='road.csv', help='output CSV (default road.csv)')
     parser.add_argument('--plot', metavar='PNG', help='plot profile and PSD over the ISO lines')
     parser.add_argument('--json', action='store_true', help='print the self-check as JSON')
+    parser.add_argument('--profile-file', help='measured profile CSV (with --input file)')
+    actions = parser.add_subparsers(dest='road_action', metavar='ACTION')
+    cls = actions.add_parser(
+        'classify', help='ISO 8608 class and IRI of a measured profile CSV',
+        description='ISO 8608 displacement PSD fit (Gd(n0), waviness, class, fit band) and '
+                    'IRI (ASTM E1926, m/km) of each track of a measured profile CSV '
+                    '(header distance_m,left_m[,right_m], m).')
+    cls.add_argument('profile', metavar='PROFILE.csv', help='the profile CSV')
+    cls.add_argument('--band', metavar='LO,HI', help='fit band [cycles/m] (default: the ISO '
+                     '8608 band 0.011..2.83 where the profile resolves it)')
+    cls.add_argument('--plot', metavar='PNG', help='the measured PSD over the class bands')
+    cls.add_argument('--json', action='store_true', help='print the result as JSON')
 
 
 def resolve_params(args) -> dict:
@@ -206,10 +227,96 @@ def output_file(option: str, path) -> Path:
     return p
 
 
+def classify_plot(path: str, result: dict) -> None:
+    """The measured PSD of each track over the ISO 8608 class bands, the fit and its band."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from suspension_sim.road import ISO8608_CLASSES, displacement_psd
+
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    first = next(iter(result['tracks'].values()))['psd']['n']
+    nn = np.geomspace(max(first[1], 1e-3), first[-1], 200)
+    names = list(ISO8608_CLASSES)
+    for i, (name, g) in enumerate(ISO8608_CLASSES.items()):
+        ax.fill_between(nn, displacement_psd(nn, g / 2), displacement_psd(nn, g * 2),
+                        color='0.55' if i % 2 else '0.8', alpha=0.35, lw=0)
+        ax.text(nn[-1] * 1.05, displacement_psd(nn[-1], g), names[i], fontsize=9, va='center')
+    lo, hi = result['fit_band_cycles_per_m']
+    ax.axvspan(lo, hi, color='C2', alpha=0.07, label=f'fit band {lo:.3g}..{hi:.3g} cycles/m')
+    for j, (track, r) in enumerate(result['tracks'].items()):
+        n, G = r['psd']['n'], r['psd']['G']
+        sel = n > 0
+        ax.loglog(n[sel], G[sel], lw=0.8, color=f'C{j}', label=f'{track} (Welch)')
+        band = np.geomspace(lo, hi, 50)
+        ax.loglog(band, displacement_psd(band, r['gd_n0_m3'], r['waviness']), '--', lw=1.5,
+                  color=f'C{j}', label=f"{track} fit: Gd(n0) {r['gd_n0_m3']:.3g} m^3, w "
+                  f"{r['waviness']:.2f}, class {r['class']}, IRI {r['iri_m_per_km']:.2f} m/km")
+    ax.set_xlabel('spatial frequency n [cycles/m]')
+    ax.set_ylabel('displacement PSD Gd(n) [m^3]')
+    ax.set_title('Measured profile against the ISO 8608 classes A-H (limits: half and twice '
+                 'the class mean)', fontsize=9)
+    ax.set_xlim(nn[0], nn[-1] * 1.3)
+    ax.set_ylim(displacement_psd(nn[-1], ISO8608_CLASSES['A'] / 2) / 10,
+                displacement_psd(nn[0], ISO8608_CLASSES['H'] * 2) * 10)
+    ax.legend(loc='lower left', fontsize=7)
+    ax.grid(True, which='both', alpha=0.2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_classify(args) -> int:
+    """``road classify PROFILE.csv``: ISO 8608 fit, class, IRI per track (docs/road.md)."""
+    from suspension_sim.road import read_profile_csv
+    from suspension_sim.road_classify import classify_profile
+
+    if args.plot:
+        output_file('--plot', args.plot)
+    band = None
+    if args.band is not None:
+        try:
+            band = [float(v) for v in args.band.split(',')]
+        except ValueError:
+            band = None
+        if band is None or len(band) != 2 or not 0 < band[0] < band[1]:
+            raise ParameterError('--band', 'LO,HI in cycles/m with 0 < LO < HI', args.band)
+    d, left, right, _ = read_profile_csv(args.profile)
+    result = classify_profile(d, left, right, band)
+    if args.plot:
+        classify_plot(args.plot, result)
+    tracks = {k: {key: val for key, val in v.items() if key != 'psd'}
+              for k, v in result['tracks'].items()}
+    report = dict(result, tracks=tracks, file=args.profile, n0_cycles_per_m=0.1,
+                  iri_model='ASTM E1926 reference quarter car (k1 653, k2 63.3, c 6.0, '
+                            'mu 0.15 per unit sprung mass), 80 km/h, 250 mm moving average')
+    if args.plot:
+        report['plot'] = args.plot
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    lo, hi = result['fit_band_cycles_per_m']
+    print(f"{args.profile}: {result['rows']} rows, {result['length_m']:.6g} m, spacing "
+          f"{result['spacing_m']:.4g} m{' (resampled)' if result['resampled'] else ''}; "
+          f"fit band {lo:.3g}..{hi:.3g} cycles/m")
+    for k, v in tracks.items():
+        print(f"  {k}: Gd(n0) {v['gd_n0_m3']:.4g} m^3, w {v['waviness']:.3f}, class "
+              f"{v['class']} (w = 2: Gd(n0) {v['gd_n0_w2_m3']:.4g} m^3, class "
+              f"{v['class_w2']}); IRI {v['iri_m_per_km']:.3f} m/km")
+    print(f"  class {result['class']} (Gd(n0) {result['gd_n0_m3']:.4g} m^3, geometric mean "
+          f"of the tracks); IRI {result['iri_m_per_km']:.3f} m/km (mean of the tracks)")
+    return 0
+
+
 def run(args) -> int:
     import numpy as np
 
     from suspension_sim.road import RoadProfileSource
+
+    if getattr(args, 'road_action', None) == 'classify':
+        return run_classify(args)
 
     out = output_file('--out', args.out)
     if args.plot:
