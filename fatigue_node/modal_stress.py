@@ -41,7 +41,7 @@ import scipy.signal
 
 from msg_tools.errors import ParameterError, StateError
 
-from .stress import STRESS_COMPONENTS, StressModel, _equivalent_kernel, _product
+from .stress import STRESS_COMPONENTS, StressModel, equivalent_from_components, chunked_product
 
 __all__ = ['ModalBasis', 'ModalStressModel', 'foh_modal_filter']
 
@@ -273,7 +273,7 @@ class ModalStressModel(StressModel):
         r = np.empty((n, K))
         if K == 0 or n == 0:
             return r
-        p = _product(f, self._gamma)                   # (n, K) modal forces
+        p = chunked_product(f, self._gamma)                   # (n, K) modal forces
         zi = self._zi
         if zi is None:           # quasi-static equilibrium with the first sample
             zi = np.array([scipy.signal.lfilter_zi(b, a) * p[0, i]
@@ -289,7 +289,7 @@ class ModalStressModel(StressModel):
         fr = np.concatenate([f, self._modal_response(f)], axis=1)
         comp = np.empty((3, f.shape[0], self.n_probes))
         for k in range(3):
-            _product(fr, self._HS3[k], out=comp[k])
+            chunked_product(fr, self._HS3[k], out=comp[k])
         return comp
 
     def tensor(self, forces) -> np.ndarray:
@@ -308,7 +308,7 @@ class ModalStressModel(StressModel):
         comp = self._components(f)
         if method == 'component':
             return comp[STRESS_COMPONENTS.index(component)]
-        return _equivalent_kernel(comp[0], comp[1], comp[2], method)
+        return equivalent_from_components(comp[0], comp[1], comp[2], method)
 
     def frequency_response(self, frequencies_hz) -> np.ndarray:
         """Continuous-time stress per unit harmonic force, for spectral methods.

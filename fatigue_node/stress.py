@@ -37,7 +37,7 @@ import numpy as np
 from msg_tools.errors import ParameterError
 
 __all__ = ['StressModel', 'STRESS_COMPONENTS', 'EQUIVALENT_METHODS', 'equivalent_stress',
-           'force_channel_names']
+           'force_channel_names', 'equivalent_from_components', 'chunked_product']
 
 #: Order of the stress-tensor components along axis 1 of ``H`` (plane stress, Pa).
 STRESS_COMPONENTS = ('sxx', 'syy', 'sxy')
@@ -82,11 +82,11 @@ def equivalent_stress(tensor, method: str = 'signed_von_mises',
                                  component)
         return s[..., STRESS_COMPONENTS.index(component)].copy()
     if s.ndim == 1:
-        return _equivalent_kernel(s[None, 0], s[None, 1], s[None, 2], method)[0]
-    return _equivalent_kernel(s[..., 0], s[..., 1], s[..., 2], method)
+        return equivalent_from_components(s[None, 0], s[None, 1], s[None, 2], method)[0]
+    return equivalent_from_components(s[..., 0], s[..., 1], s[..., 2], method)
 
 
-def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
+def equivalent_from_components(sxx, syy, sxy, method: str) -> np.ndarray:
     """Signed von Mises or absolute-maximum principal stress from the components [Pa].
 
     The same floating-point operations, in the same order, as the textbook expressions
@@ -118,11 +118,11 @@ def _equivalent_kernel(sxx, syy, sxy, method: str) -> np.ndarray:
 #: OpenBLAS runs a GEMM with m n k <= 65536 * 4 multiply-adds on one thread. Larger products
 #: of this tall, thin shape gain nothing from threads, and on a loaded machine the thread
 #: hand-off costs milliseconds per block (measured: 8 ms for (500, 12) x (12, 96), 0.2 ms on one
-#: thread), so :func:`_product` splits them into row chunks below that size.
+#: thread), so :func:`chunked_product` splits them into row chunks below that size.
 _GEMM_SINGLE_THREAD_MNK = 65536 * 4
 
 
-def _product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+def chunked_product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
     """``f @ M`` (into ``out`` if given) computed in row chunks small enough for
     single-threaded BLAS.
     """
@@ -255,7 +255,7 @@ class StressModel:
         :attr:`force_channels`).
         """
         f = self._forces(forces)
-        return _product(f, self._HT).reshape(f.shape[0], self.n_probes, 3)
+        return chunked_product(f, self._HT).reshape(f.shape[0], self.n_probes, 3)
 
     def equivalent(self, forces, method: str = 'signed_von_mises',
                    component: Optional[str] = None) -> np.ndarray:
@@ -276,11 +276,11 @@ class StressModel:
         blocks (single loops, no per-row strides).
         """
         if method == 'component':
-            return _product(f, self._H3[STRESS_COMPONENTS.index(component)])
+            return chunked_product(f, self._H3[STRESS_COMPONENTS.index(component)])
         comp = np.empty((3, f.shape[0], self.n_probes))
         for k in range(3):
-            _product(f, self._H3[k], out=comp[k])
-        return _equivalent_kernel(comp[0], comp[1], comp[2], method)
+            chunked_product(f, self._H3[k], out=comp[k])
+        return equivalent_from_components(comp[0], comp[1], comp[2], method)
 
     def select_probes(self, keep) -> 'StressModel':
         """A model with only the probes where ``keep`` (bool mask or names) is true."""
