@@ -61,7 +61,6 @@ import sys
 import time
 from typing import Optional
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -303,7 +302,10 @@ def _spin(node: RoadProfileNode) -> None:
 
 
 def main(args=None):
-    """Run the ``road_profile`` node (``ros2 run suspension_fatigue road_profile``); returns the exit code."""
+    """Run the ``road_profile`` node (``ros2 run suspension_fatigue road_profile``).
+
+    Returns the exit code.
+    """
     from msg_tools.nodes.main import run_node
     return run_node(RoadProfileNode, 'road_profile', args, spin=_spin)
 
