@@ -1,64 +1,98 @@
-"""Spectral fatigue cross-check: Dirlik and narrow-band damage from a Welch stress PSD.
+"""Spectral fatigue: damage from a stress PSD (FLife), and the streaming Welch PSD.
 
-The stress of each probe is treated as a stationary Gaussian process around its static mean.
-Its one-sided PSD ``G(f)`` [Pa^2/Hz] is estimated by Welch's method (Hann window, 50 %
-overlap, constant detrend, density scaling: the defaults of ``scipy.signal.welch``), here in
-streaming form (:class:`StreamingWelch`: ``scipy.signal.get_window`` and ``scipy.fft.rfft`` on
-the segments as they complete; equal to ``scipy.signal.welch`` on the whole record, to rounding,
-for any block split). Spectral moments ``m_j = int f^j G(f) df``.
+The stress of each probe is a stationary Gaussian process around its static mean, with
+one-sided PSD ``G(f)`` [Pa^2/Hz]: from a record (:class:`StreamingWelch`, the fatigue stage's
+end-of-run cross-check) or in closed form from the road (:mod:`fatigue_node.spectral_stress`,
+the spectral study). Spectral moments ``m_j = int f^j G(f) df``.
 
-Damage over ``T`` seconds with Basquin ``1/N = 2 (sigma_ar / sigma'_f)^k`` (``k = -1/b``, no
-knee) and Goodman on the static mean ``sigma_m`` (``sigma_ar = g S / 2``,
-``g = 1 / (1 - sigma_m / S_u)``, ``g = 1`` for compressive means as in :mod:`fatigue_node.sn`):
+Welch (:class:`StreamingWelch`): Hann window, 50 % overlap, constant detrend, density
+scaling (the defaults of ``scipy.signal.welch``), in streaming form (``scipy.signal.get_window``
+and ``scipy.fft.rfft`` on the segments as they complete; equal to ``scipy.signal.welch`` on
+the whole record, to rounding, for any block split).
 
-``D = nu T 2 (g / (2 sigma'_f))^k E[S^k]``
+Damage (:func:`spectral_damage`; one implementation per method, FLife 2.3's, Zorman, Slavic
+& Boltezar 2023): the methods of :data:`SPECTRAL_METHODS`,
 
-* narrow band (Rayleigh ranges; Bendat 1964): ``nu = nu_0 = sqrt(m2/m0)``,
-  ``E[S^k] = (2 sqrt(2 m0))^k Gamma(1 + k/2)``;
-* Dirlik (1985), ranges from the mixture of an exponential and two Rayleigh densities,
-  ``nu = nu_p = sqrt(m4/m2)``, with ``x_m = m1/m0 sqrt(m2/m4)``, ``gamma = m2 / sqrt(m0 m4)``,
-  ``D1 = 2 (x_m - gamma^2) / (1 + gamma^2)``, ``R = (gamma - x_m - D1^2) / (1 - gamma - D1 +
-  D1^2)``, ``D2 = (1 - gamma - D1 + D1^2) / (1 - R)``, ``D3 = 1 - D1 - D2``,
-  ``Q = 1.25 (gamma - D3 - D2 R) / D1``, and in closed form
-  ``E[S^k] = (2 sqrt(m0))^k [D1 Q^k Gamma(1+k) + 2^(k/2) Gamma(1+k/2) (D2 |R|^k + D3)]``.
+* ``'narrow_band'`` (Rayleigh amplitudes at the zero up-crossing rate ``nu_0``; Bendat 1964),
+* ``'dirlik'`` (Dirlik 1985: exponential + two Rayleigh densities at the peak rate ``nu_p``),
+* ``'tovo_benasciutti'`` (Tovo 2002, Benasciutti & Tovo 2005: ``D = [b + (1 - b)
+  alpha_2^(k-1)] D_NB``, FLife's "method 2" weight ``b``),
+* ``'zhao_baker'`` (Zhao & Baker 1992: Weibull + Rayleigh at ``nu_p``; FLife's "method 1",
+  tuned for ``2 <= k <= 6``: an extrapolation for steeper curves such as AISI 1040's 14.3),
+
+with the project's S-N curve (:class:`fatigue_node.sn.SNCurve`) and its mean-stress rule on
+the static mean ``sigma_m``. In FLife's terms the curve is ``N = C s^-k`` in amplitude ``s``:
+Basquin ``1/N = 2 (g s / sigma'_f)^k`` is ``C = (sigma'_f / g)^k / 2`` with ``g`` the
+amplitude-free mean-stress factor (``sigma_ar = g s``: Goodman ``1 / (1 - sigma_m / S_u)``,
+Gerber, Morrow, none; a compressive mean counts as 0 unless ``compressive_mean_benefit``,
+exactly the time domain's :func:`fatigue_node.sn.equivalent_amplitude`).
+
+* Pure Basquin (``sn_extension: none``) with an amplitude-free rule: FLife's closed form
+  ``get_life(C, k)``.
+* A knee (``endurance_limit``, ``haibach``: two slopes or a cut-off) or Smith-Watson-Topper
+  (its factor depends on the amplitude): FLife cannot express the curve, so the damage is
+  the integral of FLife's cycle-amplitude density (``get_PDF``) against the project's curve,
+  ``D = nu T int p(s) / N(sigma_ar(s, sigma_m)) ds`` (``nu`` the method's cycle rate), on a
+  grid split at the knee (:func:`_pdf_damage`). For Tovo-Benasciutti FLife's density and
+  closed form disagree (its density weights the range-counting part without the factor
+  ``alpha_2``, 1.5 % on a test PSD), so the closed form is the definition and the integral is
+  its two parts, ``b D_NB + (1 - b) D_RC``, each a Rayleigh integral (narrow band at
+  ``nu_0``; range counting: variance ``alpha_2^2 m0`` at ``nu_p``), which reduce to the closed
+  form for a power law (tested).
+
+FLife's classes read only the moments of the PSD; they are given them through
+:class:`_Moments` (m0 ... m4 in FLife's angular-frequency convention, MPa), so a PSD's
+moments are integrated once (vectorised over probes) and moments alone suffice.
 
 Degenerate signals (defined values, never an exception): a stress whose spectral moments are
 not all positive, or whose rms ``sqrt(m0)`` is at most :data:`NEGLIGIBLE_RMS_PA` or
-:data:`NEGLIGIBLE_RMS_FRACTION` of its static mean, is constant for this purpose: both
-estimates are 0. A PSD for which Dirlik's fitted parameters are undefined (``D1 <= 0``,
+:data:`NEGLIGIBLE_RMS_FRACTION` of its static mean, is constant for this purpose: every
+estimate is 0. A PSD for which Dirlik's fitted parameters are undefined (``D1 <= 0``,
 ``Q <= 0``, ``R = 1``, a division by zero or a non-finite value; e.g. all power in one bin,
-as for a step or a single event) gives ``nan`` from :func:`dirlik_damage`;
+as for a step or a single event) gives ``nan`` from the Dirlik damage;
 :func:`spectral_cross_check` turns both cases into a ``spectral_note`` ("not applicable: ...")
 with ``dirlik_damage`` None.
 
 References: Dirlik, T. (1985), Application of computers in fatigue analysis, PhD thesis,
-University of Warwick; Welch, P. D. (1967), IEEE Trans. Audio Electroacoust. 15(2).
+University of Warwick; Benasciutti, D. & Tovo, R. (2005), Int. J. Fatigue 27(8); Zhao, W. &
+Baker, M. J. (1992), Int. J. Fatigue 14(2); Zorman, A., Slavic, J. & Boltezar, M. (2023),
+Mech. Syst. Signal Process. 190, 110149 (FLife); Welch, P. D. (1967), IEEE Trans. Audio
+Electroacoust. 15(2).
 """
 from __future__ import annotations
 
+import functools
 import math
-from typing import Optional
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 import scipy.fft
 import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.special import gammaln
 
 from msg_tools.errors import ParameterError, StateError
 
 from .materials import Material
+from .sn import SNCurve
 
 __all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_damage',
            'dirlik_pdf', 'goodman_factor', 'spectral_applicability', 'dirlik_applicability',
-           'spectral_cross_check', 'NEGLIGIBLE_RMS_PA', 'NEGLIGIBLE_RMS_FRACTION']
+           'spectral_cross_check', 'NEGLIGIBLE_RMS_PA', 'NEGLIGIBLE_RMS_FRACTION',
+           'SPECTRAL_METHODS', 'spectral_damage', 'spectral_damages', 'expected_max_amplitude',
+           'cycle_rate']
 
 #: A stress of rms at most this [Pa] is constant for the spectral cross-check.
 NEGLIGIBLE_RMS_PA = 1e-3
 #: ... or of rms at most this fraction of its static mean (round-off around a constant).
 NEGLIGIBLE_RMS_FRACTION = 1e-9
+#: Spectral damage methods (:func:`spectral_damage`).
+SPECTRAL_METHODS = ('dirlik', 'tovo_benasciutti', 'zhao_baker', 'narrow_band')
 
 _STATE_KIND = 'fatigue_node.spectral.StreamingWelch'
+#: Points per piece of the amplitude grid of the density integrals (Simpson's rule).
+_PDF_POINTS = 1025
+#: Stresses are handed to FLife in MPa (its convention; keeps C = sigma'_f^k in range).
+_MPA = 1e-6
 
 
 class StreamingWelch:
@@ -249,13 +283,6 @@ def goodman_factor(mean: float, material: Material,
     return math.inf if sm >= Su else 1.0 / (1.0 - sm / Su)
 
 
-def _prefactor(material: Material, g: float, k: float) -> float:
-    # 2 (g / (2 sigma'_f))^k, in logs is not needed for k ~ 14 but keeps inf handling simple
-    if math.isinf(g):
-        return math.inf
-    return 2.0 * (g / (2.0 * material.fatigue_strength_coefficient)) ** k
-
-
 def _dirlik_params(m: dict):
     m0, m1, m2, m4 = m[0], m[1], m[2], m[4]
     xm = m1 / m0 * math.sqrt(m2 / m4)
@@ -305,13 +332,239 @@ def dirlik_applicability(m: dict) -> Optional[str]:
     return None
 
 
+class _Moments:
+    """What FLife's estimators read of a ``SpectralData``, from the moments alone.
+
+    ``moments`` ``[m0, ..., m4]`` in FLife's convention ``int (2 pi f)^i G df`` and in
+    ``scale``-d units (MPa), the rates ``nu`` (zero up-crossings) and ``m_p`` (peaks) [Hz],
+    the bandwidth parameters ``alpha1``, ``alpha2`` and (when ``m_{0.75}``, ``m_{1.5}`` are
+    known) ``alpha075``.
+    """
+
+    def __init__(self, m: dict, scale: float = _MPA):
+        s2 = scale * scale
+        w = 2.0 * math.pi
+        mm = {j: float(v) * s2 * w ** j for j, v in m.items()}
+        nan = math.nan
+        get = mm.get
+        m0, m1, m2, m4 = (get(j, nan) for j in (0, 1, 2, 4))
+        self.moments = np.array([m0, m1, m2, get(3, nan), m4])
+        self.nu = _ratio_root(m2, m0) / w
+        self.m_p = _ratio_root(m4, m2) / w
+        self.alpha1 = _ratio_root(m1 * m1, m0 * m2)
+        self.alpha2 = _ratio_root(m2 * m2, m0 * m4)
+        self.alpha075 = (_ratio_root(mm[0.75] ** 2, m0 * mm[1.5])
+                         if 0.75 in mm and 1.5 in mm else nan)
+
+
+def _ratio_root(a: float, b: float) -> float:
+    """``sqrt(a / b)`` (nan when undefined: b <= 0, a < 0, not finite)."""
+    try:
+        return math.sqrt(a / b)
+    except (ZeroDivisionError, ValueError):
+        return math.nan
+
+
+_ESTIMATORS: Dict[str, type] = {}
+
+
+def _estimator(method: str, sd: _Moments):
+    """The FLife estimator of ``method`` on ``sd`` (FLife imported on first use: it takes
+    seconds to import, and only the spectral paths need it).
+    """
+    if not _ESTIMATORS:
+        from FLife.freq_domain.dirlik import Dirlik
+        from FLife.freq_domain.narrowband import Narrowband
+        from FLife.freq_domain.tovo_benasciutti import TovoBenasciutti
+        from FLife.freq_domain.zhao_baker import ZhaoBaker
+        _ESTIMATORS.update({'dirlik': Dirlik, 'tovo_benasciutti': TovoBenasciutti,
+                            'zhao_baker': ZhaoBaker, 'narrow_band': Narrowband})
+    return _ESTIMATORS[method](sd)
+
+
+def _check_method(method: str) -> None:
+    if method not in SPECTRAL_METHODS:
+        raise ParameterError('spectral_method', 'one of ' + ', '.join(SPECTRAL_METHODS),
+                             method)
+
+
+def cycle_rate(method: str, m: dict) -> float:
+    """Cycles per second [Hz] a method counts: ``nu_0 = sqrt(m2/m0)`` (narrow band,
+    Tovo-Benasciutti) or ``nu_p = sqrt(m4/m2)`` (Dirlik, Zhao-Baker); ``m`` in f-moments.
+    """
+    _check_method(method)
+    if method in ('narrow_band', 'tovo_benasciutti'):
+        return math.sqrt(m[2] / m[0])
+    return math.sqrt(m[4] / m[2])
+
+
+def _amplitude_free_factor(sn: SNCurve, mean: float) -> Optional[float]:
+    """``g`` with ``sigma_ar = g s`` for every amplitude (None for SWT, amplitude-dependent)."""
+    if sn.mean_stress == 'swt':
+        return None
+    if sn.mean_stress == 'goodman':
+        return goodman_factor(mean, sn.material, sn.compressive_mean_benefit)
+    return float(sn.equivalent_amplitude(1.0, mean))
+
+
+def _integrate(s: np.ndarray, y: np.ndarray) -> float:
+    from scipy.integrate import simpson
+    return float(simpson(y, x=s))
+
+
+def _pdf_damage_rate(method: str, sd: _Moments, est, sn: SNCurve, mean: float) -> float:
+    """Damage per second of FLife's amplitude density against the project's S-N curve:
+    ``nu int p(s) / N(sigma_ar(s, sigma_m)) ds`` (amplitudes ``s`` in MPa here), on a grid
+    split at the amplitude whose corrected value is the knee.
+    """
+    sigma = math.sqrt(sd.moments[0])                      # MPa
+    k = sn.k
+    # the integrand's support: far beyond the largest density scale times the slope's pull
+    if method == 'dirlik':
+        c = est.coeff
+        scale = max(abs(c[7]), abs(c[4]), 1.0)
+    elif method == 'zhao_baker':
+        a, b, _ = est._calculate_coefficients(method='method 1')
+        scale = max(a ** (-1.0 / b), 1.0)
+    else:
+        scale = 1.0
+    s_max = sigma * scale * (k + 12.0 * math.sqrt(k + 1.0) + 40.0)
+
+    def life_inv(s_mpa):
+        sar = sn.equivalent_amplitude(s_mpa / _MPA, np.full_like(s_mpa, mean))
+        return sn.inverse_life(sar)
+
+    # knee: the amplitude whose corrected value is the knee amplitude (bisection-free for
+    # amplitude-free rules; SWT: solve sqrt((m + s) s) = se for s)
+    se = sn.knee_amplitude
+    g = _amplitude_free_factor(sn, mean)
+    if g is None:
+        m = max(mean, 0.0) if not sn.compressive_mean_benefit else mean
+        s_knee = 0.5 * (-m + math.sqrt(m * m + 4.0 * se * se))
+    else:
+        s_knee = se / g if g > 0 and math.isfinite(g) else math.inf
+    s_knee *= _MPA
+    pieces = [0.0, s_max] if not (0.0 < s_knee < s_max) else [0.0, s_knee, s_max]
+
+    def integral(pdf) -> float:
+        total = 0.0
+        for lo, hi in zip(pieces[:-1], pieces[1:]):
+            s = np.linspace(lo, hi, _PDF_POINTS)
+            with np.errstate(over='ignore', invalid='ignore', under='ignore'):
+                y = pdf(s) * life_inv(s)
+            y = np.nan_to_num(y, nan=0.0)
+            total += _integrate(s, y)
+        return total
+
+    if method == 'tovo_benasciutti':
+        b = float(est._calculate_coefficient(method='method 2'))
+        a2 = sd.alpha2
+        m0 = sd.moments[0]
+
+        def rayleigh(var):
+            return lambda s: s / var * np.exp(-s * s / (2.0 * var))
+        d_nb = sd.nu * integral(rayleigh(m0))
+        d_rc = sd.m_p * integral(rayleigh(a2 * a2 * m0))
+        return b * d_nb + (1.0 - b) * d_rc
+    rate = sd.nu if method == 'narrow_band' else sd.m_p
+    return rate * integral(est.get_PDF)
+
+
+def _damage_rate(method: str, m: dict, sn: SNCurve, mean: float) -> float:
+    """Damage per second [1/s] of one method (moments ``m`` in Pa^2 Hz^j, f-moments)."""
+    sd = _Moments(m)
+    est = _estimator(method, sd)
+    g = _amplitude_free_factor(sn, mean)
+    if sn.extension == 'none' and g is not None:
+        if math.isinf(g):
+            return math.inf
+        k = sn.k
+        C = 0.5 * (sn.material.fatigue_strength_coefficient * _MPA / g) ** k
+        kwargs = {'method': 'method 2'} if method == 'tovo_benasciutti' else \
+            {'method': 'method 1'} if method == 'zhao_baker' else {}
+        with np.errstate(divide='ignore', over='ignore'):
+            life = float(est.get_life(C, k, **kwargs))
+        return 0.0 if math.isinf(life) else 1.0 / life
+    if g is not None and math.isinf(g):
+        return math.inf
+    return _pdf_damage_rate(method, sd, est, sn, mean)
+
+
+def _moments_of(f, G, moments):
+    if moments is not None:
+        return moments
+    f, G = _check(f, G)
+    return spectral_moments(f, G)
+
+
+def spectral_damage(f, G, duration_s: float, sn: SNCurve, mean: float = 0.0,
+                    method: str = 'dirlik', moments: Optional[dict] = None) -> float:
+    """Damage [-] of ``duration_s`` seconds of a Gaussian stress with one-sided PSD ``G(f)``.
+
+    Parameters
+    ----------
+    f : array_like, shape (n,)
+        Frequencies [Hz] (not read when ``moments`` is given).
+    G : array_like, shape (n,)
+        One-sided stress PSD [Pa^2/Hz].
+    duration_s : float
+        Duration [s].
+    sn : SNCurve
+        The project's S-N curve, mean-stress rule and knee option.
+    mean : float
+        Static mean stress [Pa].
+    method : str
+        One of :data:`SPECTRAL_METHODS`.
+    moments : dict, optional
+        ``{0: m0, 1: m1, 2: m2, 4: m4}`` [Pa^2 Hz^j] of ``G`` already computed
+        (:func:`spectral_moments`).
+
+    Returns
+    -------
+    float
+        The damage; 0 for a constant stress (:func:`spectral_applicability`), ``inf`` for a
+        static failure (mean at or above the strength), ``nan`` for Dirlik when its
+        parameters are undefined (:func:`dirlik_applicability`).
+    """
+    _check_method(method)
+    m = _moments_of(f, G, moments)
+    if spectral_applicability(m if method != 'narrow_band' else {0: m[0], 2: m[2]},
+                              mean) is not None:
+        return 0.0
+    if method == 'dirlik' and dirlik_applicability(m) is not None:
+        return math.nan
+    rate = _damage_rate(method, m, sn, float(mean))
+    return rate * float(duration_s)
+
+
+def spectral_damages(f, G, duration_s: float, sn: SNCurve, mean: float = 0.0,
+                     methods: Sequence[str] = SPECTRAL_METHODS,
+                     moments: Optional[dict] = None) -> Dict[str, float]:
+    """:func:`spectral_damage` of several methods: ``{method: damage}``."""
+    m = _moments_of(f, G, moments)
+    return {meth: spectral_damage(None, None, duration_s, sn, mean, meth, moments=m)
+            for meth in methods}
+
+
+def expected_max_amplitude(m: dict, duration_s: float) -> float:
+    """Expected largest peak [Pa] of a zero-mean Gaussian stress over ``duration_s``
+    (Davenport 1964): ``sigma (sqrt(2 ln(nu_0 T)) + 0.5772 / sqrt(2 ln(nu_0 T)))``, with
+    ``nu_0 T`` taken as at least ``e`` (one crossing).
+    """
+    m0, m2 = float(m[0]), float(m[2])
+    if not (m0 > 0 and m2 > 0):
+        return 0.0
+    x = math.sqrt(2.0 * math.log(max(math.sqrt(m2 / m0) * float(duration_s), math.e)))
+    return math.sqrt(m0) * (x + 0.5772156649 / x)
+
+
 def dirlik_pdf(S, m: dict) -> np.ndarray:
-    """Dirlik's probability density of stress ranges ``S`` [Pa] for moments ``m``."""
-    D1, D2, D3, Q, R = _dirlik_params(m)
-    s0 = 2.0 * math.sqrt(m[0])
-    Z = np.asarray(S, dtype=float) / s0
-    return (D1 / Q * np.exp(-Z / Q) + D2 * Z / R ** 2 * np.exp(-Z ** 2 / (2 * R ** 2))
-            + D3 * Z * np.exp(-Z ** 2 / 2)) / s0
+    """Dirlik's probability density of stress *ranges* ``S`` [Pa] for moments ``m`` (FLife's
+    amplitude density ``p_s(S / 2) / 2``).
+    """
+    sd = _Moments(m, scale=1.0)
+    S = np.asarray(S, dtype=float)
+    return _estimator('dirlik', sd).get_PDF(0.5 * S) * 0.5
 
 
 def _check(f, G):
@@ -323,10 +576,16 @@ def _check(f, G):
     return f, G
 
 
+@functools.lru_cache(maxsize=32)
+def _goodman_curve(material: Material, compressive_mean_benefit: bool) -> SNCurve:
+    return SNCurve(material, 'goodman', 'none', compressive_mean_benefit=compressive_mean_benefit)
+
+
 def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0,
                   moments: Optional[dict] = None,
                   compressive_mean_benefit: bool = False) -> float:
-    """Dirlik damage [-] of ``duration_s`` seconds of a process with one-sided PSD ``G(f)``.
+    """Dirlik damage [-] with Basquin and Goodman on ``mean`` (the cross-check's curve):
+    :func:`spectral_damage` with ``SNCurve(material, 'goodman', 'none')``.
 
     Parameters
     ----------
@@ -340,50 +599,24 @@ def dirlik_damage(f, G, duration_s: float, material: Material, mean: float = 0.0
     mean : float
         Static mean stress [Pa].
     moments : dict, optional
-        ``{0: m0, 1: m1, 2: m2, 4: m4}`` of ``G`` already computed (:func:`spectral_moments`
-        or its vectorised form for many PSDs); ``f`` and ``G`` are then not read.
+        ``{0: m0, 1: m1, 2: m2, 4: m4}`` of ``G`` already computed; ``f`` and ``G`` are then
+        not read.
 
     Returns
     -------
     float
-        The damage; 0 for a constant stress (:func:`spectral_applicability`), ``nan`` when
-        Dirlik's parameters are undefined for this PSD (:func:`dirlik_applicability`).
+        The damage; 0 for a constant stress, ``nan`` when Dirlik's parameters are undefined.
     """
-    if moments is None:
-        f, G = _check(f, G)
-        m = spectral_moments(f, G)
-    else:
-        m = moments
-    if spectral_applicability(m, mean) is not None:
-        return 0.0
-    if dirlik_applicability(m) is not None:
-        return math.nan
-    k = -1.0 / material.fatigue_strength_exponent
-    D1, D2, D3, Q, R = _dirlik_params(m)
-    ESk = (2.0 * math.sqrt(m[0])) ** k * (
-        D1 * math.exp(k * math.log(Q) + gammaln(1.0 + k)) +
-        math.exp(0.5 * k * math.log(2.0) + gammaln(1.0 + 0.5 * k)) * (D2 * abs(R) ** k + D3))
-    nu_p = math.sqrt(m[4] / m[2])
-    return nu_p * duration_s * _prefactor(
-        material, goodman_factor(mean, material, compressive_mean_benefit), k) * ESk
+    return spectral_damage(f, G, duration_s, _goodman_curve(material, compressive_mean_benefit),
+                           mean, 'dirlik', moments)
 
 
 def narrow_band_damage(f, G, duration_s: float, material: Material, mean: float = 0.0,
                        moments: Optional[dict] = None,
                        compressive_mean_benefit: bool = False) -> float:
     """Narrow-band (Rayleigh) damage [-]; arguments as :func:`dirlik_damage`."""
-    if moments is None:
-        f, G = _check(f, G)
-        m = spectral_moments(f, G, orders=(0, 2))
-    else:
-        m = moments
-    if spectral_applicability({0: m[0], 2: m[2]}, mean) is not None:
-        return 0.0
-    k = -1.0 / material.fatigue_strength_exponent
-    ESk = (2.0 * math.sqrt(2.0 * m[0])) ** k * math.exp(gammaln(1.0 + 0.5 * k))
-    nu0 = math.sqrt(m[2] / m[0])
-    return nu0 * duration_s * _prefactor(
-        material, goodman_factor(mean, material, compressive_mean_benefit), k) * ESk
+    return spectral_damage(f, G, duration_s, _goodman_curve(material, compressive_mean_benefit),
+                           mean, 'narrow_band', moments)
 
 
 def spectral_cross_check(f, G, duration_s: float, material: Material, mean: float = 0.0,
