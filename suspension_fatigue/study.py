@@ -11,6 +11,13 @@ A scenario is one task: a pure function of picklable data (:func:`run_scenario`)
 process pool and a Dask cluster run the same tasks and give identical tables (each task is
 seeded; results are sorted, never order-dependent).
 
+The method is a per-configuration evaluator (:func:`scenario_evaluator`, :data:`EVALUATORS`):
+``'time'`` simulates (the reuse above), ``'spectral'`` evaluates the configuration in closed
+form (:func:`suspension_fatigue.spectral.evaluate_spectral`: stress spectra from the road
+spectrum and the chain's frequency response, spectral damage), once per road class and speed
+(it has no seeds). ``method='both'`` runs the two; :func:`method_comparison` sets them side
+by side.
+
 Aggregation over seeds is Miner-consistent (``docs/study.md``): a configuration's damage rate
 is its total damage over its total time, ``r = sum D_i / sum T_i``, its life ``1 / r``, with a
 90 % interval from a Student t-interval on the per-seed log damage rates ``ln(D_i / T_i)``
@@ -23,7 +30,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -32,7 +39,9 @@ from msg_tools.errors import InputFileError, ParameterError
 
 __all__ = ['Placement', 'MountVariant', 'Scenario', 'StudyPlan', 'plan_study', 'run_scenario',
            'run_study', 'aggregate', 'THESIS_LOCATIONS', 'load_mount_variants', 'DutyEntry',
-           'load_duty_cycle', 'duty_cycle_table', 'miner_aggregate', 'CI_LEVEL']
+           'load_duty_cycle', 'duty_cycle_table', 'miner_aggregate', 'CI_LEVEL', 'METHODS',
+           'EVALUATORS', 'scenario_evaluator', 'method_comparison', 'comparison_markdown',
+           'CONSTRAINT_KEYS']
 
 THESIS_LOCATIONS = ('corner', 'front', 'cg', 'center')
 #: Level of the intervals over seeds (two-sided).
@@ -89,10 +98,52 @@ class StudyPlan:
     grid_x: Optional[List[float]] = None
     grid_y: Optional[List[float]] = None
     duty_cycle: Optional[List[DutyEntry]] = None
+    method: str = 'time'
+
+    @property
+    def methods(self) -> Tuple[str, ...]:
+        """The evaluators this plan runs (``'both'``: time and spectral)."""
+        return ('time', 'spectral') if self.method == 'both' else (self.method,)
 
     @property
     def n_configurations(self) -> int:
-        return len(self.scenarios) * len(self.placements) * len(self.mounts)
+        """Configurations evaluated: per method, scenarios x placements x mounts; the
+        spectral method evaluates each (road class, speed) once (it has no seeds).
+        """
+        per = len(self.placements) * len(self.mounts)
+        n = 0
+        for m in self.methods:
+            n += per * (len(self.scenarios) if m == 'time' else len(self.spectral_scenarios))
+        return n
+
+    @property
+    def spectral_scenarios(self) -> List[Scenario]:
+        """The first seed's scenario of each (road class, speed): the spectral evaluation
+        does not depend on the seed.
+        """
+        seen, out = set(), []
+        for s in self.scenarios:
+            if (s.road_class, s.speed_kmh) not in seen:
+                seen.add((s.road_class, s.speed_kmh))
+                out.append(s)
+        return out
+
+    def tasks(self) -> List[Tuple]:
+        """The tasks of :func:`run_scenario`: time domain, one per scenario; spectral, one
+        per speed with all its road classes (their spectra differ only by a factor, so one
+        process computes them once: :class:`~suspension_fatigue.spectral.SpectralCache`).
+        """
+        out = []
+        if 'time' in self.methods:
+            out += [(self.tree, s, self.placements, self.mounts, self.coupled, ('time',))
+                    for s in self.scenarios]
+        if 'spectral' in self.methods:
+            by_speed: Dict[float, List[Scenario]] = {}
+            for s in self.spectral_scenarios:
+                by_speed.setdefault(s.speed_kmh, []).append(s)
+            out += [(self.tree, group, self.placements, self.mounts, self.coupled,
+                     ('spectral',)) for group in by_speed.values()]
+        return out
 
 
 def load_mount_variants(path) -> List[MountVariant]:
@@ -201,12 +252,17 @@ def plan_study(params, locations: Sequence[str] = THESIS_LOCATIONS,
                grid: Optional[Tuple[int, int]] = None, speeds_kmh: Sequence[float] = (),
                road_classes: Sequence[str] = (), mounts: Sequence[MountVariant] = (),
                seeds: int = 1, coupled: bool = False,
-               duty_cycle: Optional[Sequence[DutyEntry]] = None) -> StudyPlan:
+               duty_cycle: Optional[Sequence[DutyEntry]] = None,
+               method: str = 'time') -> StudyPlan:
     """Expand the sweep into scenarios x placements x mount variants.
 
     With a ``duty_cycle`` its (road class, speed) pairs are simulated too; without explicit
-    ``speeds_kmh`` and ``road_classes`` only they are.
+    ``speeds_kmh`` and ``road_classes`` only they are. ``method``: ``'time'`` (simulation),
+    ``'spectral'`` (closed form, one evaluation per road class and speed whatever the seeds)
+    or ``'both'`` (:data:`METHODS`).
     """
+    if method not in METHODS:
+        raise ParameterError('--method', 'one of ' + ', '.join(METHODS), method)
     road = params['road_profile']
     if seeds < 1:
         raise ParameterError('--seeds', 'at least 1', seeds)
@@ -240,12 +296,16 @@ def plan_study(params, locations: Sequence[str] = THESIS_LOCATIONS,
         raise ParameterError('--locations/--grid', 'at least one placement', 'none')
     mounts = list(mounts) or [MountVariant('default')]
     plan = StudyPlan(params.as_tree(), scenarios, placements, mounts, coupled, grid, gx, gy,
-                     list(duty_cycle) if duty_cycle is not None else None)
-    # Validate every configuration once up front (clear errors before any work starts).
+                     list(duty_cycle) if duty_cycle is not None else None, method)
+    # Validate every configuration once up front (clear errors before any work starts):
+    # each road class x mount variant x preset, and one grid point (grid points differ only
+    # in their generated, finite location_xyz).
     from .config import params_from_tree
+    checked = [p for p in placements if p.grid_index is None] + \
+        [p for p in placements if p.grid_index is not None][:1]
     for c in classes:
         for m in mounts:
-            for p in placements:
+            for p in checked:
                 params_from_tree(_config_tree(plan.tree, scenarios[0], p, m, road_class=c))
     return plan
 
@@ -309,8 +369,12 @@ def quasi_static_flag(check: Dict[str, Any]) -> Dict[str, Any]:
     f1, band = check.get('natural_frequency_hz'), check.get('stress_band_upper_hz')
     warning = check.get('warning')
     value = band / f1 if f1 and band is not None else None
+    modal = check.get('stress_dynamics') == 'modal'     # fatigue_node.modal_stress
     if warning:
-        advice = warning + '; use a stiffer component or a transient stress model'
+        advice = warning if modal else \
+            warning + '; use a stiffer component or fatigue.stress_dynamics: modal'
+    elif modal:
+        advice = check.get('note', 'modal stress model')
     elif value is None:
         advice = 'no stress band measured (too short a record): the check did not run'
     else:
@@ -320,12 +384,13 @@ def quasi_static_flag(check: Dict[str, Any]) -> Dict[str, Any]:
             'natural_frequency_hz': f1, 'stress_band_upper_hz': band}
 
 
-def run_scenario(task: Tuple[Dict, Scenario, List[Placement], List[MountVariant], bool]
-                 ) -> List[Dict[str, Any]]:
-    """One task: simulate the vehicle once on this road, then every placement x mount.
+def run_scenario(task: Tuple) -> List[Dict[str, Any]]:
+    """One task: every placement x mount of its scenario(s), by each of the task's methods.
 
-    Deterministic for its inputs (seeded road, exact simulation), so any executor gives the
-    same rows.
+    ``task`` is ``(tree, scenario or list of scenarios, placements, mounts, coupled[,
+    methods])``; ``methods`` (default ``('time',)``) names evaluators of :data:`EVALUATORS`.
+    Deterministic for its inputs (seeded road, exact simulation, closed-form spectra), so any
+    executor gives the same rows.
     """
     from msg_tools.blas import one_blas_thread
 
@@ -339,61 +404,253 @@ def run_scenario(task: Tuple[Dict, Scenario, List[Placement], List[MountVariant]
 
 
 def _run_scenario(task) -> List[Dict[str, Any]]:
-    tree, scenario, placements, mounts, coupled = task
-    from fatigue_node.pipeline import FatigueStage
-    from fatigue_node.stress_sources import stress_model_from_params
-    from suspension_sim.mounts_stage import MountForceStage
-    from suspension_sim.road import RoadProfileSource
-    from suspension_sim.vehicle import VehicleStage
-
-    from .config import params_from_tree
-
-    base = params_from_tree(_config_tree(tree, scenario, placements[0], mounts[0]))
-    dt = base.dt
-    source = RoadProfileSource(base['road_profile'])
-    road_blocks = []
-    while True:
-        b = source.next_block()
-        if b is None:
-            break
-        road_blocks.append(b)
+    tree, scenarios, placements, mounts, coupled = task[:5]
+    methods = task[5] if len(task) > 5 else ('time',)
+    if isinstance(scenarios, Scenario):
+        scenarios = [scenarios]
     rows = []
-    tyre_pull = tyre_flag = None
-    if not coupled:
-        vehicle = VehicleStage(base['vehicle_sim'], dt)
-        body = [vehicle.process(b) for b in road_blocks]
-        body_all = np.vstack([b.samples for b in body])
-        if hasattr(vehicle, 'tyre_pull_fraction'):       # the vehicle stage's count
-            tyre_pull = {k: float(v) for k, v in vehicle.tyre_pull_fraction().items()}
-            tyre_flag = vehicle.tyre_pull_flag() if hasattr(vehicle, 'tyre_pull_flag') else None
-    for mount in mounts:
-        stress_model = None
-        for placement in placements:
-            p = params_from_tree(_config_tree(tree, scenario, placement, mount))
-            if stress_model is None:
-                stress_model = stress_model_from_params(p['fatigue'], p['mount_force'])
-            fatigue = FatigueStage(p['fatigue'], stress_model,
-                                   duration_hint=p['road_profile']['duration'] or None)
-            extra = {}
-            if coupled:
-                from suspension_sim.coupled import CoupledStage
-                stage = CoupledStage(p['vehicle_sim'], p['mount_force'], dt)
-                for b in road_blocks:
-                    fatigue.process(stage.process(b))
-            else:
-                mounts_stage = MountForceStage(p['mount_force'], dt, p['vehicle_sim'])
-                for b in body:
-                    fatigue.process(mounts_stage.process(b))
-                extra = _point_motion(body_all, mounts_stage)
-                extra['validity'] = {'mount_deflection': mounts_stage.deflection_check()}
-                if tyre_flag is not None:
-                    extra['validity']['tyre_pull'] = tyre_flag
-            fatigue.finish(residue=p['fatigue']['residue'])
-            summary = fatigue.summary()
-            if tyre_pull is not None and 'tyre_pull_fraction' not in summary:
-                summary['tyre_pull_fraction'] = tyre_pull
-            rows.append(_row(scenario, placement, mount, summary, extra))
+    for method in methods:
+        evaluators = [scenario_evaluator(method, tree, s, coupled) for s in scenarios]
+        for mount in mounts:
+            for placement in placements:
+                for evaluate in evaluators:        # road classes inner: shared spectra
+                    rows.append(evaluate(placement, mount))
     return rows
+
+
+def scenario_evaluator(method: str, tree: Dict[str, Dict[str, Any]], scenario: Scenario,
+                       coupled: bool = False) -> Callable[[Placement, MountVariant],
+                                                          Dict[str, Any]]:
+    """The per-configuration evaluator of ``method`` for one scenario.
+
+    Parameters
+    ----------
+    method : str
+        ``'time'`` (simulation, rainflow, Miner) or ``'spectral'`` (closed-form stress
+        spectra, spectral damage): a key of :data:`EVALUATORS`.
+    tree : dict
+        The study's parameter tree (``StudyPlan.tree``).
+    scenario : Scenario
+        Road class, speed [km/h] and seed.
+    coupled : bool
+        The fully coupled vehicle + component model per configuration.
+
+    Returns
+    -------
+    callable
+        ``evaluate(placement, mount) -> row``: one study row (``method`` among its keys).
+        What a scenario shares (the road and the body motion of the time path, the vehicle's
+        frequency response of the spectral path) is computed once, on the first call.
+    """
+    try:
+        factory = EVALUATORS[method]
+    except KeyError:
+        raise ParameterError('--method', 'one of ' + ', '.join(sorted(EVALUATORS)),
+                             method) from None
+    return factory(tree, scenario, coupled)
+
+
+class _TimeScenario:
+    """Time-domain evaluator of one scenario: road and vehicle simulated once (one-way), then
+    mounts + fatigue per configuration (``coupled``: the coupled model per configuration).
+    """
+
+    def __init__(self, tree, scenario: Scenario, coupled: bool):
+        self.tree, self.scenario, self.coupled = tree, scenario, coupled
+        self._ready = False
+        self._stress_models: Dict[str, Any] = {}
+
+    def _prepare(self, placement, mount) -> None:
+        from suspension_sim.road import RoadProfileSource
+        from suspension_sim.vehicle import VehicleStage
+
+        from .config import params_from_tree
+        base = params_from_tree(_config_tree(self.tree, self.scenario, placement, mount))
+        self.dt = base.dt
+        source = RoadProfileSource(base['road_profile'])
+        self.road_blocks = []
+        while True:
+            b = source.next_block()
+            if b is None:
+                break
+            self.road_blocks.append(b)
+        self.tyre_pull = self.tyre_flag = None
+        self.travel = None
+        if not self.coupled:
+            vehicle = VehicleStage(base['vehicle_sim'], self.dt)
+            pairs = [vehicle.process_with_state(b) for b in self.road_blocks]
+            self.body = [b for b, _ in pairs]
+            self.body_all = np.vstack([b.samples for b in self.body])
+            states = np.vstack([s.samples for _, s in pairs])
+            self.travel = _three_sigma_travel(states, vehicle.state_channels)
+            if hasattr(vehicle, 'tyre_pull_fraction'):       # the vehicle stage's count
+                self.tyre_pull = {k: float(v) for k, v in vehicle.tyre_pull_fraction().items()}
+                self.tyre_flag = vehicle.tyre_pull_flag() \
+                    if hasattr(vehicle, 'tyre_pull_flag') else None
+        self._ready = True
+
+    def __call__(self, placement: Placement, mount: MountVariant) -> Dict[str, Any]:
+        from fatigue_node.pipeline import FatigueStage
+        from fatigue_node.stress_sources import stress_model_from_params
+        from suspension_sim.mounts_stage import MountForceStage
+
+        from .config import params_from_tree
+        if not self._ready:
+            self._prepare(placement, mount)
+        p = params_from_tree(_config_tree(self.tree, self.scenario, placement, mount))
+        stress_model = self._stress_models.get(mount.name)
+        if stress_model is None:
+            stress_model = stress_model_from_params(p['fatigue'], p['mount_force'])
+            self._stress_models[mount.name] = stress_model
+        fatigue = FatigueStage(p['fatigue'], stress_model,
+                               duration_hint=p['road_profile']['duration'] or None)
+        extra: Dict[str, Any] = {'method': 'time'}
+        forces = _ForceStats()
+        if self.coupled:
+            from suspension_sim.coupled import CoupledStage
+            stage = CoupledStage(p['vehicle_sim'], p['mount_force'], self.dt)
+            for b in self.road_blocks:
+                f = stage.process(b)
+                forces.add(f.samples)
+                fatigue.process(f)
+            mass = _component_mass(p)
+            extra.update({'mount_deflection_3sigma_m': None,
+                          'suspension_travel_3sigma_m': None})
+        else:
+            mounts_stage = MountForceStage(p['mount_force'], self.dt, p['vehicle_sim'])
+            for b in self.body:
+                f = mounts_stage.process(b)
+                forces.add(f.samples)
+                fatigue.process(f)
+            extra.update(_point_motion(self.body_all, mounts_stage))
+            check = mounts_stage.deflection_check()
+            extra['validity'] = {'mount_deflection': check}
+            if self.tyre_flag is not None:
+                extra['validity']['tyre_pull'] = self.tyre_flag
+            extra['mount_deflection_3sigma_m'] = max(
+                a['three_sigma_m'] for a in check['per_axis'].values())
+            extra['suspension_travel_3sigma_m'] = self.travel
+            mass = mounts_stage.component.mass
+        extra['component_rms_acceleration_m_s2'] = forces.rms_acceleration(mass)
+        fatigue.finish(residue=p['fatigue']['residue'])
+        summary = fatigue.summary()
+        if self.tyre_pull is not None and 'tyre_pull_fraction' not in summary:
+            summary['tyre_pull_fraction'] = self.tyre_pull
+        return _row(self.scenario, placement, mount, summary, extra)
+
+
+def _component_mass(params) -> float:
+    """The component's mass [kg] of a configuration's ``mount_force`` section."""
+    from suspension_sim.component import component_params_from_dict
+    return float(component_params_from_dict(params['mount_force'],
+                                            params['vehicle_sim']).mass)
+
+
+class _ForceStats:
+    """Running mean and variance of the summed mount force per axis (x, y, z) [N]."""
+
+    def __init__(self):
+        self.n = 0
+        self.s = np.zeros(3)
+        self.ss = np.zeros(3)
+
+    def add(self, samples: np.ndarray) -> None:
+        f = samples[:, 1:]
+        tot = np.stack([f[:, a::3].sum(axis=1) for a in range(3)], axis=1)
+        self.n += tot.shape[0]
+        self.s += tot.sum(axis=0)
+        self.ss += np.einsum('ij,ij->j', tot, tot)
+
+    def rms_acceleration(self, mass: float) -> Optional[float]:
+        """Root mean square of the component CG's absolute translational acceleration [m/s^2]:
+        ``sqrt(sum_axes var(sum of mount forces)) / m`` (the mounts are the only forces on
+        the component besides gravity, whose part is the mean).
+        """
+        if self.n == 0 or not mass > 0:
+            return None
+        mean = self.s / self.n
+        var = np.maximum(self.ss / self.n - mean ** 2, 0.0)
+        return float(math.sqrt(float(var.sum())) / mass)
+
+
+def _three_sigma_travel(states: np.ndarray, channels) -> Optional[float]:
+    """Largest over the corners of 3 std of the suspension deflection ``q_susp_*`` [m]."""
+    cols = [i for i, c in enumerate(channels) if c.startswith('q_susp_')]
+    if not cols:
+        return None
+    q = states[:, cols]
+    return float(3.0 * q.std(axis=0).max())
+
+
+class _SpectralScenario:
+    """Spectral evaluator of one scenario: closed-form stress spectra from the road spectrum
+    and the chain's frequency response, spectral damage
+    (:func:`suspension_fatigue.spectral.evaluate_spectral`). Independent of the road seed (no
+    sampling); the vehicle's frequency response and the stress model are computed once per
+    process (a :class:`~suspension_fatigue.spectral.SpectralCache` shared by the process's
+    evaluators).
+    """
+
+    def __init__(self, tree, scenario: Scenario, coupled: bool,
+                 methods: Sequence[str] = ('dirlik', 'tovo_benasciutti', 'zhao_baker',
+                                           'narrow_band')):
+        self.tree, self.scenario, self.coupled = tree, scenario, coupled
+        self.methods = tuple(methods)
+        self._cache = _process_spectral_cache()
+        self._validated: Dict[MountVariant, Any] = {}
+
+    def params(self, placement: Placement, mount: MountVariant):
+        """The validated parameters of a configuration: validated once per mount variant
+        (``params_from_tree``), then the placement's ``location`` / ``location_xyz`` set in a
+        copy (the only keys a placement changes, checked values).
+        """
+        from .config import PipelineParams, params_from_tree
+        base = self._validated.get(mount)
+        if base is None:
+            base = params_from_tree(_config_tree(self.tree, self.scenario, placement, mount))
+            self._validated[mount] = base
+        mp = dict(base['mount_force'], location=placement.location)
+        if placement.xyz is not None:
+            mp['location_xyz'] = tuple(float(v) for v in placement.xyz)
+        sections = dict(base.sections, mount_force=mp)
+        return PipelineParams(sections, base.source, base.raw)
+
+    def __call__(self, placement: Placement, mount: MountVariant) -> Dict[str, Any]:
+        from .spectral import evaluate_spectral
+        p = self.params(placement, mount)
+        row = evaluate_spectral(p, placement, mount, coupled=self.coupled,
+                                methods=self.methods, cache=self._cache)
+        check = row.pop('quasi_static_check', None)
+        if check is not None:
+            row.setdefault('validity', {})['quasi_static'] = quasi_static_flag(check)
+        row['component_rms_acceleration_m_s2'] = row.get('rms_component_acceleration_m_s2')
+        row['method'] = 'spectral'
+        return row
+
+
+_SPECTRAL_CACHE: List[Any] = []
+
+
+def _process_spectral_cache():
+    """The process's :class:`~suspension_fatigue.spectral.SpectralCache` (made on first use;
+    bounded by its own ``MAX_ENTRIES``): every spectral evaluator of a process shares it.
+    """
+    if not _SPECTRAL_CACHE:
+        from .spectral import SpectralCache
+        _SPECTRAL_CACHE.append(SpectralCache())
+    return _SPECTRAL_CACHE[0]
+
+
+def _dirlik_scenario(tree, scenario: Scenario, coupled: bool) -> _SpectralScenario:
+    """The spectral evaluator with Dirlik alone (the cheapest: ``optimize``, benches)."""
+    return _SpectralScenario(tree, scenario, coupled, methods=('dirlik',))
+
+
+#: method name -> factory ``(tree, scenario, coupled) -> evaluate(placement, mount) -> row``.
+EVALUATORS: Dict[str, Callable] = {'time': _TimeScenario, 'spectral': _SpectralScenario,
+                                   'spectral_dirlik': _dirlik_scenario}
+#: ``study --method`` choices.
+METHODS = ('time', 'spectral', 'both')
 
 
 def _point_motion(body: np.ndarray, mounts_stage) -> Dict[str, float]:
@@ -409,13 +666,18 @@ def _point_motion(body: np.ndarray, mounts_stage) -> Dict[str, float]:
 
 
 def _sort_key(row):
-    return (row['road_class'], row['speed_kmh'], row['mount'], row['placement'], row['seed'])
+    return (row['road_class'], row['speed_kmh'], row['mount'], row['placement'],
+            row.get('method', 'time'), row['seed'])
 
 
 def run_study(plan: StudyPlan, workers: int = 0, dask_address: Optional[str] = None,
               progress: Optional[Callable[[int], None]] = None) -> List[Dict[str, Any]]:
-    """Run every scenario (process pool, Dask, or in-process with ``workers=1``); sorted rows."""
-    tasks = [(plan.tree, s, plan.placements, plan.mounts, plan.coupled) for s in plan.scenarios]
+    """Run every scenario (process pool, Dask, or in-process with ``workers=1``); sorted rows.
+
+    ``progress(done)`` is called after each task (:meth:`StudyPlan.tasks`: one per scenario,
+    its methods in it).
+    """
+    tasks = plan.tasks()
     rows: List[Dict[str, Any]] = []
     done = 0
     if dask_address:
@@ -584,20 +846,25 @@ def aggregate(rows: Sequence[Dict[str, Any]],
     sn, n_ref = sn_of(fatigue_params)
     groups: Dict[Tuple, List[Dict[str, Any]]] = {}
     for r in rows:
-        key = (r['road_class'], r['speed_kmh'], r['mount'], r['placement'])
+        key = (r['road_class'], r['speed_kmh'], r['mount'], r['placement'],
+               r.get('method', 'time'))
         groups.setdefault(key, []).append(r)
     out = []
     for key in sorted(groups):
         g = groups[key]
+        method = key[4]
         life = np.array([r['life_hours'] for r in g], dtype=float)
         km = np.array([np.nan if r['life_km'] is None else r['life_km'] for r in g],
                       dtype=float)
         first = g[0]
         agg = miner_aggregate([r['damage'] for r in g], [r['duration_s'] for r in g])
+        if method == 'spectral':
+            agg['ci_note'] = SPECTRAL_CI_NOTE
         T_mean = math.fsum(r['duration_s'] for r in g) / len(g)
         smax = max(r['max_amplitude_mpa'] for r in g) * 1e6
         row = {'road_class': key[0], 'speed_kmh': key[1], 'mount': key[2],
-               'placement': key[3], 'location': first['location'], 'x': first['x'],
+               'placement': key[3], 'method': method, 'location': first['location'],
+               'x': first['x'],
                'y': first['y'], 'grid_i': first['grid_i'], 'grid_j': first['grid_j'],
                'seeds': len(g), 'life_hours': agg['life_hours'],
                'life_hours_ci': agg['life_hours_ci'], 'ci_note': agg['ci_note'],
@@ -617,6 +884,14 @@ def aggregate(rows: Sequence[Dict[str, Any]],
                     'rms_point_acceleration_m_s2': _mean_of(g, 'rms_point_acceleration_m_s2'),
                     'rms_point_displacement_m': _mean_of(g, 'rms_point_displacement_m'),
                     'validity': _worst_flags(g)})
+        for k in CONSTRAINT_KEYS:
+            if any(r.get(k) is not None for r in g):
+                row[k] = _mean_of(g, k)
+        if all(r.get('damage_by_method') for r in g):          # spectral: each method's
+            row['damage_by_method'] = {
+                m: (None if any(r['damage_by_method'].get(m) is None for r in g) else
+                    math.fsum(r['damage_by_method'][m] for r in g))
+                for m in first['damage_by_method']}
         row['validity']['sn_extrapolation'] = _sn_flag(sn, smax)
         if all(r.get('tyre_pull_fraction') is not None for r in g):
             T = math.fsum(r['duration_s'] for r in g)
@@ -625,6 +900,14 @@ def aggregate(rows: Sequence[Dict[str, Any]],
                 for w in first['tyre_pull_fraction']}
         out.append(row)
     return out
+
+
+#: The per-configuration response statistics of the study rows (the ``optimize``
+#: constraints; their seed mean in the table).
+CONSTRAINT_KEYS = ('mount_deflection_3sigma_m', 'component_rms_acceleration_m_s2',
+                   'suspension_travel_3sigma_m')
+#: Why a spectral row has no interval.
+SPECTRAL_CI_NOTE = 'spectral: closed form, no scatter over seeds (no interval)'
 
 
 def _mean_of(rows, key):
@@ -644,13 +927,15 @@ def duty_cycle_table(table: Sequence[Dict[str, Any]], duty: Sequence[DutyEntry],
     duration (the same reference as the table's rows).
     """
     sn, n_ref = sn_of(fatigue_params)
-    by_key = {(r['road_class'], r['speed_kmh'], r['mount'], r['placement']): r for r in table}
+    by_key = {(r['road_class'], r['speed_kmh'], r['mount'], r['placement'],
+               r.get('method', 'time')): r for r in table}
     mean_speed = math.fsum(e.share * e.speed_kmh for e in duty)
     out = []
-    for mount, placement in sorted({(r['mount'], r['placement']) for r in table}):
+    for mount, placement, method in sorted({(r['mount'], r['placement'],
+                                             r.get('method', 'time')) for r in table}):
         parts = []
         for e in duty:
-            r = by_key.get((e.road_class, e.speed_kmh, mount, placement))
+            r = by_key.get((e.road_class, e.speed_kmh, mount, placement, method))
             if r is None:
                 raise ParameterError('--duty-cycle', 'scenarios the study simulated',
                                      f'road_class {e.road_class} at {e.speed_kmh:g} km/h')
@@ -659,7 +944,7 @@ def duty_cycle_table(table: Sequence[Dict[str, Any]], duty: Sequence[DutyEntry],
         life = math.inf if rate == 0 else (0.0 if math.isinf(rate) else 1.0 / rate / 3600.0)
         T_ref = math.fsum(r['reference_duration_s'] for _, r in parts) / len(parts)
         smax = max(r['max_amplitude_mpa'] for _, r in parts) * 1e6
-        row = {'placement': placement, 'mount': mount, 'life_hours': life,
+        row = {'placement': placement, 'mount': mount, 'method': method, 'life_hours': life,
                'life_km': life * mean_speed, 'mean_speed_kmh': mean_speed,
                'damage_rate_per_s': rate}
         row.update(_combined_margins(sn, n_ref, rate, T_ref, smax, life))
@@ -680,8 +965,9 @@ TABLE_COLUMNS = ('road_class', 'speed_kmh', 'mount', 'placement', 'seeds', 'life
 
 def table_csv(table: Sequence[Dict[str, Any]]) -> str:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(table[0].keys()) if table else TABLE_COLUMNS,
-                       lineterminator='\n')
+    # every row's keys, in first-seen order (rows of two methods differ in a few keys)
+    names = list(dict.fromkeys(k for r in table for k in r)) if table else TABLE_COLUMNS
+    w = csv.DictWriter(buf, fieldnames=names, lineterminator='\n')
     w.writeheader()
     for r in table:
         w.writerow({k: (repr(v) if isinstance(v, float) else
@@ -743,6 +1029,8 @@ def table_markdown(table: Sequence[Dict[str, Any]], grid: bool = False) -> str:
     """The aggregated table as markdown (numbers by :func:`readable`: no inf/None/nan)."""
     cols = ('road_class', 'speed_kmh', 'mount', 'placement', 'seeds', 'life_hours',
             'life_hours_ci', 'equivalent_amplitude_mpa', 'margin', 'life_km', 'worst_probe')
+    if any(r.get('method', 'time') != 'time' for r in table):
+        cols = cols[:4] + ('method',) + cols[4:]
     heads = {'speed_kmh': 'speed [km/h]', 'life_hours': 'life [h]',
              'life_hours_ci': f'life {CI_LEVEL * 100:g} % interval [h]',
              'equivalent_amplitude_mpa': 'S_eq [MPa]', 'life_km': 'life [km]',
@@ -755,7 +1043,9 @@ def table_markdown(table: Sequence[Dict[str, Any]], grid: bool = False) -> str:
         for c in cols:
             v = r[c]
             if c == 'life_hours_ci':
-                cells.append(format_ci(v, 'one seed' if r['seeds'] == 1 else r['ci_note']))
+                note = 'closed form' if r.get('method') == 'spectral' else \
+                    'one seed' if r['seeds'] == 1 else r['ci_note']
+                cells.append(format_ci(v, note))
             elif c in ('life_hours', 'life_km'):
                 cells.append(readable_life(v))
             elif isinstance(v, float):
@@ -773,7 +1063,7 @@ def display_order(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
     def key(r):
         p = r['placement']
         rank = THESIS_LOCATIONS.index(p) if p in THESIS_LOCATIONS else len(THESIS_LOCATIONS)
-        return (r['road_class'], r['speed_kmh'], r['mount'], rank, p)
+        return (r['road_class'], r['speed_kmh'], r['mount'], rank, p, r.get('method', 'time'))
     return sorted(table, key=key)
 
 
@@ -783,8 +1073,9 @@ def verdict_lines(table: Sequence[Dict[str, Any]], grid: bool = False) -> List[s
     for r in display_order(table):
         if not grid and r['location'] == 'custom':
             continue
+        how = '' if r.get('method', 'time') == 'time' else f", {r['method']}"
         out.append(f"- {r['placement']} ({r['road_class']} at {r['speed_kmh']:g} km/h, "
-                   f"mounts {r['mount']}): {r['verdict']}")
+                   f"mounts {r['mount']}{how}): {r['verdict']}")
         for name, flag in sorted((r.get('validity') or {}).items()):
             if not flag['ok']:
                 out.append(f"  WARN {name}: {flag['advice']}")
@@ -796,19 +1087,22 @@ def duty_cycle_markdown(duty_rows: Sequence[Dict[str, Any]]) -> str:
     if not duty_rows:
         return ''
     scen = duty_rows[0]['scenarios']
-    heads = ['placement', 'mount', 'duty life_hours', 'duty life_km',
-             'duty S_eq [MPa]'] + [f"{s['road_class']} {s['speed_kmh']:g} km/h "
-                                   f"({s['share']:.3g}): life_hours / S_eq" for s in scen]
+    methods = any(r.get('method', 'time') != 'time' for r in duty_rows)
+    heads = ['placement', 'mount'] + (['method'] if methods else []) + [
+        'duty life_hours', 'duty life_km', 'duty S_eq [MPa]'] + [
+        f"{s['road_class']} {s['speed_kmh']:g} km/h ({s['share']:.3g}): life_hours / S_eq"
+        for s in scen]
     lines = ['| ' + ' | '.join(heads) + ' |', '|' + '---|' * len(heads)]
     for r in duty_rows:
-        cells = [r['placement'], r['mount'], readable_life(r['life_hours']),
-                 readable_life(r['life_km']), readable(r['equivalent_amplitude_mpa'])]
+        cells = [r['placement'], r['mount']] + ([r['method']] if methods else []) + [
+            readable_life(r['life_hours']), readable_life(r['life_km']),
+            readable(r['equivalent_amplitude_mpa'])]
         cells += [f"{readable_life(s['life_hours'])} / {readable(s['equivalent_amplitude_mpa'])}"
                   for s in r['scenarios']]
         lines.append('| ' + ' | '.join(cells) + ' |')
     lines.append('')
-    lines.append(f"duty cycle mean speed {readable(duty_rows[0]['mean_speed_kmh'])} km/h; combined "
-                 'life 1 / sum(share_i * damage_rate_i)')
+    lines.append(f"duty cycle mean speed {readable(duty_rows[0]['mean_speed_kmh'])} km/h; "
+                 'combined life 1 / sum(share_i * damage_rate_i)')
     return '\n'.join(lines)
 
 
@@ -828,8 +1122,8 @@ def thesis_ordering(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
     groups: Dict[Tuple, Dict[str, Dict[str, Any]]] = {}
     for r in table:
         if r['placement'] in THESIS_LOCATIONS:
-            groups.setdefault((r['road_class'], r['speed_kmh'], r['mount']), {})[
-                r['placement']] = r
+            groups.setdefault((r['road_class'], r['speed_kmh'], r['mount'],
+                               r.get('method', 'time')), {})[r['placement']] = r
     out = []
     for key in sorted(groups):
         rows = groups[key]
@@ -841,7 +1135,8 @@ def thesis_ordering(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
         pairs = [[a, b] for a, b in zip(ranking[:-1], ranking[1:])
                  if _overlap(rows[a]['life_hours_ci'], rows[b]['life_hours_ci'])]
         out.append({'road_class': key[0], 'speed_kmh': key[1], 'mount': key[2],
-                    'ranking_shortest_first': ranking, 'thesis_order_holds': holds,
+                    'method': key[3], 'ranking_shortest_first': ranking,
+                    'thesis_order_holds': holds,
                     'life_hours': lives, 'intervals': intervals,
                     'not_distinguishable': pairs})
     return out
@@ -849,10 +1144,13 @@ def thesis_ordering(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
 
 def ordering_line(o: Dict[str, Any]) -> str:
     """The ranking of :func:`thesis_ordering` in words, with its distinguishability."""
-    text = (f"- {o['road_class']} at {o['speed_kmh']:g} km/h, mounts {o['mount']}: "
+    how = '' if o.get('method', 'time') == 'time' else f" ({o['method']})"
+    text = (f"- {o['road_class']} at {o['speed_kmh']:g} km/h, mounts {o['mount']}{how}: "
             f"shortest life first {' < '.join(o['ranking_shortest_first'])}; thesis order "
             f"corner < front < cg < center "
             f"{'holds' if o['thesis_order_holds'] else 'does not hold'}")
+    if o.get('method') == 'spectral':
+        return text + ' (closed form: no intervals)'
     if not o['intervals']:
         return text + (' (no intervals, one seed or a seed without damage: not tested for '
                        'distinguishability)')
@@ -861,3 +1159,71 @@ def ordering_line(o: Dict[str, Any]) -> str:
                        'intervals): ' +
                        ', '.join(f'{a} ~ {b}' for a, b in o['not_distinguishable']))
     return text + f'; every neighbour distinguishable at the {CI_LEVEL * 100:g} % level'
+
+
+def method_comparison(table: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
+    """Spectral beside time domain, per configuration (``study --method both``).
+
+    For each (road class, speed, mount, placement) evaluated by both methods: each method's
+    ``life_hours``, ``damage_rate_per_s`` and ``equivalent_amplitude_mpa``, the ratios
+    spectral / time of the damage rate (``damage_ratio``, = the time life over the spectral
+    life; ``damage_ratio_by_method``: each spectral method's) and of S_eq (``s_eq_ratio``),
+    and whether the spectral life lies in the time
+    domain's interval over seeds (``spectral_in_time_interval``; None without an interval).
+    """
+    by = {}
+    for r in table:
+        by.setdefault((r['road_class'], r['speed_kmh'], r['mount'], r['placement']),
+                      {})[r.get('method', 'time')] = r
+    out = []
+    for key in sorted(by):
+        pair = by[key]
+        if 'time' not in pair or 'spectral' not in pair:
+            continue
+        t, sp = pair['time'], pair['spectral']
+        rt, rs = t['damage_rate_per_s'], sp['damage_rate_per_s']
+        qt, qs = t['equivalent_amplitude_mpa'], sp['equivalent_amplitude_mpa']
+        ci = t.get('life_hours_ci')
+        out.append({'road_class': key[0], 'speed_kmh': key[1], 'mount': key[2],
+                    'placement': key[3], 'life_hours_time': t['life_hours'],
+                    'life_hours_time_ci': ci, 'life_hours_spectral': sp['life_hours'],
+                    'damage_rate_time_per_s': rt, 'damage_rate_spectral_per_s': rs,
+                    'damage_ratio': _ratio(rs, rt),
+                    'equivalent_amplitude_mpa_time': qt,
+                    'equivalent_amplitude_mpa_spectral': qs, 's_eq_ratio': _ratio(qs, qt),
+                    'damage_ratio_by_method': {
+                        m: _ratio(None if d is None else d / sp['duration_s'], rt)
+                        for m, d in (sp.get('damage_by_method') or {}).items()},
+                    'spectral_in_time_interval': None if ci is None else
+                    bool(ci[0] <= sp['life_hours'] <= ci[1]),
+                    'seeds_time': t['seeds']})
+    return out
+
+
+def _ratio(a, b) -> Optional[float]:
+    if a is None or b is None or b == 0 or not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    return float(a / b)
+
+
+def comparison_markdown(rows: Sequence[Dict[str, Any]]) -> str:
+    """The :func:`method_comparison` rows as a markdown table."""
+    if not rows:
+        return ''
+    heads = ['road class', 'speed [km/h]', 'mount', 'placement', 'life [h] time',
+             f'time {CI_LEVEL * 100:g} % interval [h]', 'life [h] spectral',
+             'damage spectral / time', 'S_eq [MPa] time', 'S_eq [MPa] spectral',
+             'S_eq spectral / time']
+    lines = ['| ' + ' | '.join(heads) + ' |', '|' + '---|' * len(heads)]
+    for r in sorted(rows, key=lambda r: (r['road_class'], r['speed_kmh'], r['mount'],
+                                         THESIS_LOCATIONS.index(r['placement'])
+                                         if r['placement'] in THESIS_LOCATIONS else 99,
+                                         r['placement'])):
+        lines.append('| ' + ' | '.join([
+            r['road_class'], readable(r['speed_kmh']), r['mount'], r['placement'],
+            readable_life(r['life_hours_time']),
+            format_ci(r['life_hours_time_ci'], 'one seed'),
+            readable_life(r['life_hours_spectral']), readable(r['damage_ratio']),
+            readable(r['equivalent_amplitude_mpa_time']),
+            readable(r['equivalent_amplitude_mpa_spectral']), readable(r['s_eq_ratio'])]) + ' |')
+    return '\n'.join(lines)

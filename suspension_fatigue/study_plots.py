@@ -79,6 +79,11 @@ def _corr(a, b) -> float:
     return float(np.corrcoef(a[ok], b[ok])[0, 1])
 
 
+def _group(r) -> Tuple:
+    """(road class, speed, mount, method) of a table row: one series of the plots."""
+    return (r['road_class'], r['speed_kmh'], r['mount'], r.get('method', 'time'))
+
+
 def write_study_plots(table: Sequence[Dict], plan, params, out) -> Tuple[List[Path], Dict]:
     """Write the study's PNGs into ``out``; return (paths, info with correlations)."""
     plt = _plt()
@@ -86,18 +91,19 @@ def write_study_plots(table: Sequence[Dict], plan, params, out) -> Tuple[List[Pa
     paths, info = [], {}
     presets = [r for r in table if r['placement'] in THESIS_LOCATIONS]
     if presets:
-        groups = sorted({(r['road_class'], r['speed_kmh'], r['mount']) for r in presets})
+        groups = sorted({_group(r) for r in presets})
         fig, ax = plt.subplots(figsize=(8, 4.2))
         width = 0.8 / len(groups)
         for g_i, g in enumerate(groups):
-            rows = {r['placement']: r for r in presets
-                    if (r['road_class'], r['speed_kmh'], r['mount']) == g}
+            rows = {r['placement']: r for r in presets if _group(r) == g}
             locs = [loc for loc in THESIS_LOCATIONS if loc in rows]
             x = np.array([THESIS_LOCATIONS.index(loc) for loc in locs]) + g_i * width
             life, lo, hi = life_error_bars([rows[loc] for loc in locs])
             # points with error bars: on a log axis a bar's length means nothing
-            ax.errorbar(x, life, yerr=[lo, hi], fmt='o', ms=7, capsize=4,
-                        label=f'class {g[0]}, {g[1]:g} km/h, mounts {g[2]}')
+            ax.errorbar(x, life, yerr=[lo, hi], ms=7, capsize=4,
+                        fmt='o' if g[3] == 'time' else 's',
+                        label=f'class {g[0]}, {g[1]:g} km/h, mounts {g[2]}'
+                              f"{'' if g[3] == 'time' else ', ' + g[3]}")
         ax.set_xticks(np.arange(len(THESIS_LOCATIONS)) + 0.4 - width / 2)
         ax.set_xticklabels(THESIS_LOCATIONS)
         ax.set_yscale('log')
@@ -113,8 +119,8 @@ def write_study_plots(table: Sequence[Dict], plan, params, out) -> Tuple[List[Pa
         paths.append(p)
     grid_rows = [r for r in table if r['grid_i'] is not None]
     if grid_rows and plan.grid_x:
-        key = (grid_rows[0]['road_class'], grid_rows[0]['speed_kmh'], grid_rows[0]['mount'])
-        sel = [r for r in grid_rows if (r['road_class'], r['speed_kmh'], r['mount']) == key]
+        key = _group(grid_rows[0])
+        sel = [r for r in grid_rows if _group(r) == key]
         xs, ys = np.array(plan.grid_x), np.array(plan.grid_y)
         life = np.full((len(xs), len(ys)), np.nan)
         acc = np.full_like(life, np.nan)
@@ -126,7 +132,8 @@ def write_study_plots(table: Sequence[Dict], plan, params, out) -> Tuple[List[Pa
         modal = modal_displacement_map(params['vehicle_sim'], xs, ys, road)
         loglife = np.log10(np.where(life > 0, life, np.nan))
         info['modal_correlation'] = {
-            'grid_of': {'road_class': key[0], 'speed_kmh': key[1], 'mount': key[2]},
+            'grid_of': {'road_class': key[0], 'speed_kmh': key[1], 'mount': key[2],
+                        'method': key[3]},
             'pearson_log10_life_vs_modal_displacement': _corr(loglife.ravel(), modal.ravel()),
             'pearson_log10_life_vs_rms_point_acceleration': _corr(loglife.ravel(),
                                                                   acc.ravel()),
@@ -140,7 +147,8 @@ def write_study_plots(table: Sequence[Dict], plan, params, out) -> Tuple[List[Pa
         im = a1.imshow(loglife, origin='upper', aspect='auto', extent=ext, cmap='viridis')
         fig.colorbar(im, ax=a1, label='log10 life [h]')
         a1.set(xlabel='y [m] (left +)', ylabel='x [m] (forward +)',
-               title=f'Life map, class {key[0]}, {key[1]:g} km/h')
+               title=f'Life map, class {key[0]}, {key[1]:g} km/h'
+                     f"{'' if key[3] == 'time' else ' (' + key[3] + ')'}")
         from suspension_sim.component import component_params_from_dict
         for loc in THESIS_LOCATIONS:
             try:

@@ -1,4 +1,4 @@
-"""Mounting-location and parameter sweeps: where and how to mount the component.
+r"""Mounting-location and parameter sweeps: where and how to mount the component.
 
 Simulates the vehicle once per (road class, speed, seed) and re-runs mounts + fatigue for
 every location, grid point and mount variant on that body motion (``--coupled``: the fully
@@ -7,6 +7,9 @@ DIR/study.json, DIR/study.md (life per configuration with its scatter over seeds
 --plot, the bar chart, the life map and the modal-displacement map; prints the table and the
 best and worst placement of each scenario. DIR is written as DIR.partial-PID beside it and
 moved into place at the end.
+--method spectral evaluates each configuration in closed form instead (stress spectra from
+the road spectrum and the chain's frequency response, spectral damage; no seeds), --method
+both runs the two and prints them side by side with their ratios (docs/study.md).
 
 Examples
 --------
@@ -14,6 +17,9 @@ Examples
   suspension-fatigue study --grid 9,5 --speeds-kmh 30,60,90 --road-classes C,D --out sweep
   suspension-fatigue study --mounts mounts.yaml --dask tcp://scheduler:8786
   suspension-fatigue study --seeds 5 --duty-cycle duty.yaml   # [{road_class, speed_kmh, share}]
+  suspension-fatigue study --method spectral --grid 25,20 --speeds-kmh 30,45,60,75,90 \
+      --road-classes B,C,D,E --duration 600          # 10,000 configurations, closed form
+  suspension-fatigue study --method both --seeds 5   # spectral beside time domain, ratios
 """
 from __future__ import annotations
 
@@ -56,6 +62,10 @@ def add_arguments(parser):
                         help='YAML list of {road_class, speed_kmh, share} (shares of driving '
                              'time summing to 1): the combined life and S_eq per placement')
     parser.add_argument('--duration', type=float, metavar='S', help='simulated duration [s]')
+    parser.add_argument('--method', choices=('time', 'spectral', 'both'), default='time',
+                        help='time: simulate, rainflow, Miner (default); spectral: closed-form '
+                             'stress spectra and spectral damage (no seeds); both: side by '
+                             'side with their ratio (docs/study.md)')
     parser.add_argument('--coupled', action='store_true',
                         help='fully coupled vehicle + component model per configuration')
     parser.add_argument('--out', metavar='DIR', default='study_out',
@@ -93,11 +103,12 @@ def run(args) -> int:
     mounts = study.load_mount_variants(args.mounts) if args.mounts else []
     duty = study.load_duty_cycle(args.duty_cycle) if args.duty_cycle else None
     plan = study.plan_study(params, locations, grid, speeds, classes, mounts, args.seeds,
-                            args.coupled, duty_cycle=duty)
+                            args.coupled, duty_cycle=duty, method=args.method)
+    tasks = len(plan.tasks())
     # Refused before anything is created; an earlier study's output (only STUDY_OUTPUTS) is
     # replaced at the end, anything else is never touched.
     outdir = OutputDir(args.out, overwrite=True, outputs=STUDY_OUTPUTS)
-    bar = Progress(len(plan.scenarios), f'study ({plan.n_configurations} configurations)',
+    bar = Progress(tasks, f'study ({plan.n_configurations} configurations)',
                    ' scenarios', enabled=not args.no_progress)
     wall0 = time.monotonic()
     rows = study.run_study(plan, workers=args.workers, dask_address=args.dask,
@@ -119,10 +130,12 @@ def best_and_worst(table):
     """
     groups = {}
     for r in table:
-        groups.setdefault((r['road_class'], r['speed_kmh'], r['mount']), []).append(r)
+        groups.setdefault((r['road_class'], r['speed_kmh'], r['mount'],
+                           r.get('method', 'time')), []).append(r)
     out = []
-    for (road_class, speed, mount), rs in sorted(groups.items()):
-        entry = {'road_class': road_class, 'speed_kmh': speed, 'mount': mount}
+    for (road_class, speed, mount, method), rs in sorted(groups.items()):
+        entry = {'road_class': road_class, 'speed_kmh': speed, 'mount': mount,
+                 'method': method}
         sets = [('all', rs)]
         grid = [r for r in rs if r.get('grid_i') is not None]
         if grid:
@@ -160,7 +173,9 @@ def format_best_and_worst(entries):
                 f"{fmt_text(p['worst_probe'], 'none')}")
     lines = []
     for e in entries:
-        head = (f"{e['road_class']} at {e['speed_kmh']:g} km/h, mounts {fmt_text(e['mount'])}")
+        how = '' if e.get('method', 'time') == 'time' else f" ({e['method']})"
+        head = (f"{e['road_class']} at {e['speed_kmh']:g} km/h, mounts "
+                f"{fmt_text(e['mount'])}{how}")
         for name in ('grid', 'all'):
             if name not in e:
                 continue
@@ -180,9 +195,13 @@ def _write_outputs(args, study, plan, params, rows, wall, out, final):
     doc = {'table': table, 'rows': rows, 'thesis_ordering': ordering,
            'thesis_table_5_2_hours': study.THESIS_TABLE_5_2_HOURS,
            'configurations': plan.n_configurations, 'scenarios': len(plan.scenarios),
-           'wall_time_s': wall, 'coupled': plan.coupled, 'parameters': params.as_tree(),
+           'wall_time_s': wall, 'coupled': plan.coupled, 'method': plan.method,
+           'parameters': params.as_tree(),
            'executor': 'dask' if args.dask else f'processes({args.workers or "auto"})',
            'best_and_worst': extremes}
+    comparison = study.method_comparison(table) if plan.method == 'both' else None
+    if comparison is not None:
+        doc['method_comparison'] = comparison
     if duty_rows is not None:
         doc['duty_cycle'] = duty_rows
         doc['duty_cycle_definition'] = [{'road_class': e.road_class,
@@ -201,6 +220,8 @@ def _write_outputs(args, study, plan, params, rows, wall, out, final):
     md = [study.table_markdown(table), '']
     for o in ordering:
         md.append(study.ordering_line(o))
+    if comparison:
+        md += ['', 'Spectral beside time domain:', '', study.comparison_markdown(comparison)]
     md += ['', 'Verdicts:', ''] + study.verdict_lines(table)
     if duty_rows is not None:
         md += ['', 'Duty cycle:', '', study.duty_cycle_markdown(duty_rows)]
