@@ -266,6 +266,20 @@ def plan_study(params, locations: Sequence[str] = THESIS_LOCATIONS,
     road = params['road_profile']
     if seeds < 1:
         raise ParameterError('--seeds', 'at least 1', seeds)
+    if road['input'] != 'random':
+        # A measured profile (input file) or a validation input is one road: no road class
+        # (the table says the input instead), no seeds to vary, and no ISO 8608 spectrum for
+        # the spectral path.
+        what = f"with road_profile.input {road['input']} (not an ISO 8608 random road)"
+        if road_classes:
+            raise ParameterError('--road-classes', 'none ' + what, ','.join(road_classes))
+        if duty_cycle is not None:
+            raise ParameterError('--duty-cycle', 'none ' + what, 'a duty cycle')
+        if seeds != 1:
+            raise ParameterError('--seeds', '1 ' + what, seeds)
+        if method != 'time':
+            raise ParameterError('--method', 'time ' + what + '; `road classify` gives the '
+                                 'class of a measured profile', method)
     for v in speeds_kmh:
         if not (v > 0 and math.isfinite(v)):
             raise ParameterError('--speeds-kmh', 'positive speeds in km/h', v)
@@ -717,6 +731,11 @@ def run_study(plan: StudyPlan, workers: int = 0, dask_address: Optional[str] = N
                 done += 1
                 if progress:
                     progress(done)
+    road = plan.tree['road_profile']
+    if road['input'] != 'random':       # the road is the input, not the params file's class
+        label = road['input']
+        for r in rows:
+            r['road_class'] = label
     rows.sort(key=_sort_key)
     return rows
 

@@ -192,6 +192,8 @@ def test_a_measured_profile_drives_study(profile, tmp_path, capsys):
     assert doc['parameters']['road_profile']['input'] == 'file'
     assert {r['placement'] for r in doc['table']} == {'corner', 'cg'}
     assert all(r['damage'] > 0 for r in doc['rows'])
+    # the table names the input, not the params file's road class
+    assert {r['road_class'] for r in doc['table'] + doc['rows']} == {'file'}
     # the same damage as the offline pipeline fed by the file's road
     from suspension_fatigue.config import load_pipeline_params
     from suspension_fatigue.pipeline import OfflinePipeline
@@ -233,3 +235,18 @@ def test_a_measured_profile_drives_run(ros_env, profile, tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(['replay', str(out), '--from', 'road', '--json', '--no-progress']) == 0
     assert json.loads(capsys.readouterr().out)['matches_live_run'] is True
+
+
+@pytest.mark.parametrize('option, name', [
+    (['--seeds', '3'], '--seeds'), (['--road-classes', 'A,B'], '--road-classes'),
+    (['--method', 'spectral'], '--method'), (['--method', 'both'], '--method')])
+def test_study_options_that_need_a_random_road_are_refused(profile, tmp_path, capsys, option,
+                                                           name):
+    """A measured profile is one road: seeds, classes and the spectral path are refused."""
+    rc = cli.main(['study', '--set', 'road_profile.input=file', '--set',
+                   f'road_profile.profile_file={profile[0]}', '--duration', '3',
+                   '--locations', 'corner', '--workers', '1', '--out', str(tmp_path / 's'),
+                   '--no-progress'] + option)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and name in err[0] and 'road_profile.input file' in err[0]
+    assert not (tmp_path / 's').exists()
