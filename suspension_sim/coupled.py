@@ -303,6 +303,12 @@ class CoupledStage:
     def __init__(self, vehicle_params: Mapping[str, Any], mount_params: Mapping[str, Any],
                  dt: float):
         from .component import mount_force_channels, static_mount_forces
+        from .vehicle import validate_vehicle_params
+        if validate_vehicle_params(dict(vehicle_params))['dynamics'] != 'linear':
+            from msg_tools.errors import ParameterError
+            raise ParameterError('vehicle_sim.dynamics', 'linear with the coupled vehicle + '
+                                 'component model (it is linear; use the one-way chain)',
+                                 vehicle_params['dynamics'])
         self.component = component_params_from_dict(mount_params, vehicle_params)
         model = coupled_model(vehicle_params, self.component)
         self.output_channels = mount_force_channels(self.component.mount_names)

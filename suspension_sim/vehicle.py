@@ -50,7 +50,7 @@ from typing import Dict
 
 import numpy as np
 
-from msg_tools.errors import ModelError, ParameterError
+from msg_tools.errors import ModelError, ParameterError, StateError
 from msg_tools.params import Param, ParamSchema
 
 from .bondgraph import C, I, IField, One, R, Sf, TF, Zero
@@ -61,10 +61,13 @@ __all__ = ['CORNERS', 'MODELS', 'VEHICLE_SIM_SCHEMA', 'validate_vehicle_params',
            'build_vehicle_model', 'build_full_car_with_component', 'model_corners',
            'BODY_OUTPUTS', 'add_rigid_body_hpr', 'add_link', 'body_point_kinematics',
            'VehicleStage', 'static_tyre_loads', 'THESIS_TABLE_3_1', 'GRAVITY',
-           'TYRE_PULL_WARN_FRACTION']
+           'TYRE_PULL_WARN_FRACTION', 'DYNAMICS', 'build_nonlinear_vehicle',
+           'NonlinearVehicleStage']
 
 CORNERS = ('fl', 'fr', 'rl', 'rr')
 MODELS = ('quarter_car', 'half_car', 'full_car', 'full_car_seat')
+#: ``vehicle_sim.dynamics``: the linear model (default) or the nonlinear one
+DYNAMICS = ('linear', 'nonlinear')
 #: the body-motion outputs every model has (zero rows where a model lacks the DOF)
 BODY_OUTPUTS = (('body_heave', 'm'), ('body_pitch', 'rad'), ('body_roll', 'rad'),
                 ('body_heave_rate', 'm/s'), ('body_pitch_rate', 'rad/s'),
@@ -103,6 +106,36 @@ VEHICLE_SIM_SCHEMA = ParamSchema(_N, (
           '0 = no cap)', 'Hz', min=0.0, max=1e4),
     Param('odometry_decimation', 10, 'publish nav_msgs/Odometry every N-th sample', '', 1,
           1e9),
+    Param('dynamics', 'linear', 'vehicle dynamics: linear (small angles, tyres always in '
+          'contact, about the static equilibrium) or nonlinear (large body angles, one-sided '
+          'tyres, stops, tables; quarter/half/full car; docs/vehicle.md)',
+          choices=DYNAMICS),
+    Param('body_yaw_inertia', 2620.0, 'body yaw inertia Izz about the CG (nonlinear only; '
+          'chosen: Ixx + Iyy, a flat body)', 'kg m^2', 0.0, 1e6, True),
+    Param('stop_stiffness', (0.0,) * 4, 'bump and rebound stop stiffness per corner '
+          '(nonlinear only; 0 = no stops)', 'N/m', 0.0, 1e9, length=4),
+    Param('bump_stop_gap', (0.07,) * 4, 'suspension compression from the static state at '
+          'which the bump stop engages (nonlinear only)', 'm', 0.0, 1.0, True, length=4),
+    Param('rebound_stop_gap', (0.09,) * 4, 'suspension extension from the static state at '
+          'which the rebound stop engages (nonlinear only)', 'm', 0.0, 1.0, True, length=4),
+    Param('spring_table_deflection', (), 'progressive spring: extension from the static '
+          'state of the table points, increasing (nonlinear only; empty = linear spring)',
+          'm', -1.0, 1.0, element=float),
+    Param('spring_front_table_force', (), 'front spring force change from the static load '
+          'at spring_table_deflection (tension +, 0 at 0; nonlinear only)', 'N', -1e7, 1e7,
+          element=float),
+    Param('spring_rear_table_force', (), 'rear spring force change, as the front', 'N',
+          -1e7, 1e7, element=float),
+    Param('damper_table_speed', (), 'damper table speeds, from 0, increasing (nonlinear '
+          'only; empty = linear damping)', 'm/s', 0.0, 100.0, element=float),
+    Param('damper_front_bump_force', (), 'front damper force in bump (compression) at '
+          'damper_table_speed, from 0', 'N', 0.0, 1e7, element=float),
+    Param('damper_front_rebound_force', (), 'front damper force in rebound (extension) at '
+          'damper_table_speed, from 0', 'N', 0.0, 1e7, element=float),
+    Param('damper_rear_bump_force', (), 'rear damper force in bump', 'N', 0.0, 1e7,
+          element=float),
+    Param('damper_rear_rebound_force', (), 'rear damper force in rebound', 'N', 0.0, 1e7,
+          element=float),
 ))
 
 
@@ -542,6 +575,13 @@ class VehicleStage:
     output_channels = ('t', 'heave', 'pitch', 'roll', 'heave_rate', 'pitch_rate', 'roll_rate',
                        'heave_acc', 'pitch_acc', 'roll_acc')
 
+    def __new__(cls, params: Dict = None, dt: float = None):
+        # vehicle_sim.dynamics chooses the model for every caller (node, pipeline, study)
+        if cls is VehicleStage and isinstance(params, dict) and \
+                validate_vehicle_params(params)['dynamics'] == 'nonlinear':
+            return super().__new__(NonlinearVehicleStage)
+        return super().__new__(cls)
+
     def __init__(self, params: Dict, dt: float):
         from .lti import FOHSimulator, rate_input_form
         self.params = validate_vehicle_params(params)
@@ -693,3 +733,140 @@ class VehicleStage:
         self._samples = int(state.get('samples', 0))
         if state.get('z_prev') is not None:
             self._z_prev = np.array(state['z_prev'], dtype=float)
+
+
+# -- the nonlinear vehicle (vehicle_sim.dynamics: nonlinear) --------------------------------
+def build_nonlinear_vehicle(params: Dict):
+    """The nonlinear vehicle (:class:`suspension_sim.nonlinear.NonlinearVehicle`) of a
+    ``vehicle_sim`` section (validated here): large body angles, one-sided tyres, stops,
+    spring and damper tables (docs/vehicle.md, "Nonlinear vehicle").
+    """
+    from .nonlinear import NonlinearVehicle
+    p = validate_vehicle_params(params)
+    return NonlinearVehicle(p, model_corners(p['model']), static_tyre_loads(p), GRAVITY)
+
+
+class NonlinearVehicleStage(VehicleStage):
+    """:class:`~suspension_sim.vehicle.VehicleStage` with the nonlinear vehicle
+    (``vehicle_sim.dynamics: nonlinear``): the same channels, blocks and state handling.
+
+    Body motion: heave of the CG (m), pitch and roll = the Euler angles (rad), their rates,
+    the heave acceleration and the body-frame angular accelerations (equal to the linear
+    model's outputs in the small-angle limit). Validity counts instead of the tyre pull:
+    samples each tyre spends off the road, samples each stop is engaged, the largest
+    ``|pitch|``, ``|roll|`` (:meth:`nonlinear_report`).
+    """
+
+    STATE_VERSION = 1
+
+    def __init__(self, params: Dict, dt: float):
+        self.params = validate_vehicle_params(params)
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ParameterError('dt', 'a positive finite time step in s', dt)
+        self.dt = dt
+        from .nonlinear import NonlinearSimulator
+        self.vehicle = build_nonlinear_vehicle(self.params)
+        self.model = self.vehicle.model
+        self.corners = self.vehicle.corners
+        self._inputs = [f'z_{c}' for c in self.corners]
+        self._nb = len(BODY_OUTPUTS)
+        self._sim = NonlinearSimulator(self.vehicle, dt)
+        self.state_channels = ('t',) + tuple(self.model.state_names)
+        self._input_columns = None
+        self._static = self.vehicle.static_tyre.copy()
+        self._off = np.zeros(len(self.corners), dtype=np.int64)
+        self._stop = np.zeros(len(self.corners), dtype=np.int64)
+        self._samples = 0
+        self._max_angles = [0.0, 0.0]
+
+    def process_with_state(self, block):
+        """``(body_motion_block, state_block)`` for a road block."""
+        from msg_tools.blocks import Block
+        self._columns_of(block)
+        Z = block.columns(self._inputs)
+        X, Dx, RG = self._sim.step_block(Z)
+        Y = self.vehicle.body_outputs(X, Dx, Z)
+        if X.shape[0]:
+            self._count(RG, Y)
+        body = Block.from_columns(block.t, Y, self.output_channels)
+        state = Block.from_columns(block.t, X, self.state_channels)
+        return body, state
+
+    def _count(self, RG, Y):
+        v = self.vehicle
+        self._off += (RG[:, v.tyre_sites] == 0).sum(axis=0)
+        for n, j in enumerate(v.stop_sites):
+            if j is not None:
+                self._stop[n] += int((RG[:, j] != 0).sum())
+        self._samples += RG.shape[0]
+        self._max_angles = [max(self._max_angles[0], float(np.abs(Y[:, 1]).max())),
+                            max(self._max_angles[1], float(np.abs(Y[:, 2]).max()))]
+
+    # -- validity ------------------------------------------------------------------------------
+    def tyre_off_road_fraction(self) -> Dict[str, float]:
+        """Fraction of the samples each tyre spent off the road (no contact force)."""
+        n = max(self._samples, 1)
+        return {c.upper(): float(k) / n for c, k in zip(self.corners, self._off)}
+
+    def tyre_pull_fraction(self) -> Dict[str, float]:
+        """The one-sided tyres never pull: the fraction of samples each spent off the road
+        (the key the linear model uses for its pull fraction).
+        """
+        return self.tyre_off_road_fraction()
+
+    def tyre_pull_warning(self, threshold: float = TYRE_PULL_WARN_FRACTION):
+        """None: the nonlinear tyre lifts off instead of pulling (reported, not a warning)."""
+        return None
+
+    def tyre_pull_flag(self, threshold: float = TYRE_PULL_WARN_FRACTION) -> dict:
+        frac = self.tyre_off_road_fraction()
+        worst = max(frac.values()) if frac else 0.0
+        return {'value': worst, 'threshold': float(threshold), 'ok': True, 'advice': None,
+                'model': 'nonlinear: one-sided tyres (value = time off the road)'}
+
+    def nonlinear_report(self) -> dict:
+        """Time off the road per tyre (s and fraction), stop contact time per corner (s and
+        fraction), largest |pitch| and |roll| (rad and deg), events located.
+        """
+        n = max(self._samples, 1)
+        return {
+            'dynamics': 'nonlinear',
+            'tyre_off_road_s': {c.upper(): float(k) * self.dt
+                                for c, k in zip(self.corners, self._off)},
+            'tyre_off_road_fraction': self.tyre_off_road_fraction(),
+            'stop_contact_s': {c.upper(): float(k) * self.dt
+                               for c, k in zip(self.corners, self._stop)},
+            'stop_contact_fraction': {c.upper(): float(k) / n
+                                      for c, k in zip(self.corners, self._stop)},
+            'max_abs_pitch_rad': self._max_angles[0], 'max_abs_roll_rad': self._max_angles[1],
+            'max_abs_pitch_deg': float(np.degrees(self._max_angles[0])),
+            'max_abs_roll_deg': float(np.degrees(self._max_angles[1])),
+            'events': int(self._sim.events), 'samples': int(self._samples)}
+
+    # -- state ---------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {'version': self.STATE_VERSION, 'dynamics': 'nonlinear',
+                'model': self.params['model'], 'states': list(self.model.state_names),
+                'simulator': self._sim.get_state(), 'off_road': [int(k) for k in self._off],
+                'stop_contact': [int(k) for k in self._stop], 'samples': int(self._samples),
+                'max_angles': list(self._max_angles)}
+
+    def set_state(self, state: dict) -> None:
+        if not isinstance(state, dict) or state.get('version') != self.STATE_VERSION or \
+                state.get('dynamics') != 'nonlinear':
+            raise StateError('vehicle stage state is not a nonlinear vehicle state of version '
+                             f'{self.STATE_VERSION}')
+        if state.get('model') != self.params['model'] or \
+                list(state.get('states', ())) != list(self.model.state_names):
+            raise StateError(f'vehicle stage state is for model {state.get("model")!r} with '
+                             f'other states; this stage runs {self.params["model"]!r}')
+        for key in ('off_road', 'stop_contact'):
+            if not isinstance(state.get(key), list) or len(state[key]) != len(self.corners):
+                raise StateError(f'vehicle stage state {key} {state.get(key)!r}, expected '
+                                 f'{len(self.corners)} counts')
+        self._sim.set_state(state['simulator'])
+        self._off = np.array(state['off_road'], dtype=np.int64)
+        self._stop = np.array(state['stop_contact'], dtype=np.int64)
+        self._samples = int(state['samples'])
+        self._max_angles = [float(a) for a in state['max_angles']]

@@ -1,7 +1,8 @@
 """``vehicle_sim`` node: road profile blocks -> body motion, state and odometry.
 
 Thin adapter around :class:`suspension_sim.vehicle.VehicleStage` (exact FOH simulation of the
-bond-graph vehicle model, ``docs/vehicle.md``).
+bond-graph vehicle model, ``docs/vehicle.md``; with ``dynamics: nonlinear`` the stage is
+:class:`suspension_sim.vehicle.NonlinearVehicleStage`).
 
 Topics
 ------
@@ -21,7 +22,11 @@ Topics
 ``diagnostics`` (published; diagnostic_msgs/DiagnosticArray, RELIABLE, KEEP_LAST 50)
     counts of blocks, samples, dropped blocks, gaps, overlaps; on change and every 1 s; the
     fraction of samples each tyre would pull (``tyre_pull_fraction_FL`` ..; the linear tyre's
-    total force below zero), WARN above 1 % with what to do (docs/vehicle.md).
+    total force below zero), WARN above 1 % with what to do (docs/vehicle.md); ``dynamics``;
+    with ``dynamics: nonlinear`` the time each tyre spent off the road
+    (``tyre_off_road_s_FL`` .., s; ``tyre_pull_fraction_*`` is then that time's fraction, no
+    WARN), the stops' contact time (``stop_contact_s_FL`` .., s), the largest ``|pitch|``
+    and ``|roll|`` (``max_abs_pitch_deg``, ``max_abs_roll_deg``) and the located ``events``.
 
 Parameters
 ----------
@@ -98,7 +103,8 @@ class VehicleSimNode(StreamNodeMixin, Node):
         self._sub = self.create_subscription(Float64MultiArray, 'road/profile',
                                              self.road_profile_callback, PIPELINE_QOS)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
-        self.get_logger().info(f'{NODE_NAME}: model {self.params["model"]}, '
+        self.get_logger().info(f'{NODE_NAME}: model {self.params["model"]} '
+                               f'({self.params["dynamics"]}), '
                                f'{self.stage.model.n_states} states, dt {self.dt} s')
         self.get_logger().info(f'{NODE_NAME} ready')
 
@@ -136,18 +142,31 @@ class VehicleSimNode(StreamNodeMixin, Node):
         warning = self.stage.tyre_pull_warning()
         msg = self.health.diagnostics(
             NODE_NAME, 'vehicle', 'road profile', self.get_clock().now().to_msg(),
-            (('model', self.params['model']),
+            (('model', self.params['model']), ('dynamics', self.params['dynamics']),
              # Writer-side matching (a multi-process runner starts the source on it).
              ('matched_vehicle/body_motion', self._body_pub.get_subscription_count()),
-             # model validity: fraction of samples each linear tyre would pull (F < 0)
+             # model validity: fraction of samples each linear tyre would pull (F < 0);
+             # nonlinear: the fraction each one-sided tyre spent off the road
              *((f'tyre_pull_fraction_{c}', repr(f)) for c, f in pull.items()),
-             ('tyre_pull', warning or 'ok')))
+             ('tyre_pull', warning or 'ok'), *self._nonlinear_values()))
         if warning is not None:
             status = msg.status[0]
             status.level = max(status.level, DiagnosticStatus.WARN)
             if status.message in ('running', 'waiting for road profile'):
                 status.message = warning
         self._diag_pub.publish(msg)
+
+    def _nonlinear_values(self):
+        """Nonlinear model: time off the road per tyre, stop contact time, largest angles."""
+        report = getattr(self.stage, 'nonlinear_report', None)
+        if report is None:
+            return ()
+        r = report()
+        return (*((f'tyre_off_road_s_{c}', repr(v)) for c, v in r['tyre_off_road_s'].items()),
+                *((f'stop_contact_s_{c}', repr(v)) for c, v in r['stop_contact_s'].items()),
+                ('max_abs_pitch_deg', repr(r['max_abs_pitch_deg'])),
+                ('max_abs_roll_deg', repr(r['max_abs_roll_deg'])),
+                ('events', str(r['events'])))
 
 
 def main(args=None):

@@ -1,0 +1,127 @@
+"""Nonlinear full car at 1 kHz: real-time factor, and against scipy's LSODA on the same
+equations at the same accuracy, side by side in one process (issue 17).
+
+Usage: ``.venv/bin/python bench/nonlinear.py [--duration 60] [--check 2] [--road-class D]``
+
+* ours: :class:`suspension_sim.vehicle.NonlinearVehicleStage` over ``--duration`` s of the
+  road (1000-sample blocks), wall time -> real-time factor;
+* the same equations ``x' = f(x, s)`` (:meth:`NonlinearModel.derivatives`, the road slope
+  ``s`` constant between samples) by ``scipy.integrate.solve_ivp(method='LSODA')`` over the
+  first ``--check`` s, at the loosest ``rtol`` of 1e-3 .. 1e-9 whose error against a tight
+  reference (LSODA, rtol 1e-11, restarted at every sample: the slope changes there) is no
+  larger than ours (error: the largest rms over the states, relative to the rms of the
+  largest state of the same unit);
+* the ratio of wall time per simulated second. Last line: one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from msg_tools.blocks import Block
+from suspension_sim.road import RoadProfileSource
+from suspension_sim.vehicle import VehicleStage
+
+
+def _road(road_class, duration):
+    src = RoadProfileSource({'road_class': road_class, 'speed_kmh': 60.0, 'seed': 1,
+                             'duration': duration})
+    return np.vstack([b.samples for b in iter(src.next_block, None)])
+
+
+def _ours(samples):
+    stage = VehicleStage({'dynamics': 'nonlinear'}, 1e-3)
+    t0 = time.perf_counter()
+    X = []
+    for i in range(0, samples.shape[0], 1000):
+        X.append(stage.process_with_state(Block(RoadProfileSource.channels,
+                                                samples[i:i + 1000]))[1].samples[:, 1:])
+    return time.perf_counter() - t0, np.vstack(X), stage
+
+
+def _lsoda(model, x0, t, Z, rtol, restart=False):
+    S = np.diff(Z, axis=0) / (t[1] - t[0])
+    dt = t[1] - t[0]
+
+    def f(tt, x):
+        k = min(int(tt / dt), S.shape[0] - 1)
+        return model.derivatives(x[None], S[k][None])[0]
+
+    atol = rtol * 1e-3
+    t0 = time.perf_counter()
+    if not restart:
+        sol = solve_ivp(f, (t[0], t[-1]), x0, method='LSODA', t_eval=t, rtol=rtol, atol=atol)
+        out = sol.y.T
+    else:
+        out = np.empty((t.size, x0.size))
+        out[0] = x0
+        x = x0
+        for k in range(t.size - 1):
+            def fk(tt, y, k=k):
+                return model.derivatives(y[None], S[k][None])[0]
+            sol = solve_ivp(fk, (t[k], t[k + 1]), x, method='LSODA', rtol=rtol, atol=atol)
+            x = sol.y[:, -1]
+            out[k + 1] = x
+    return time.perf_counter() - t0, out
+
+
+def _scales(model, ref):
+    """Per state: the rms of the largest state of its unit (momenta, deflections, angles)."""
+    rms = np.sqrt(np.mean(ref ** 2, axis=0))
+    units = np.array(model.state_units)
+    return np.array([rms[units == u].max() for u in units]) + 1e-300
+
+
+def _err(X, ref, scale):
+    """Largest rms error over the states, relative to the rms of their unit's largest."""
+    return float(np.max(np.sqrt(np.mean((X - ref) ** 2, axis=0)) / scale))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--duration', type=float, default=60.0)
+    ap.add_argument('--check', type=float, default=2.0)
+    ap.add_argument('--road-class', default='D')
+    a = ap.parse_args(argv)
+    samples = _road(a.road_class, max(a.duration, a.check))
+    wall, X, stage = _ours(samples[:int(round(a.duration * 1000)) + 1])
+    rt = a.duration / wall
+    print(f'ours: {a.duration:g} s of class {a.road_class} at 60 km/h in {wall:.3f} s: '
+          f'{rt:.1f}x real time; {stage.nonlinear_report()["events"]} events, off road '
+          f'{stage.nonlinear_report()["tyre_off_road_fraction"]}')
+    n = int(round(a.check * 1000)) + 1
+    t, Z = samples[:n, 0], samples[:n, 1:5]
+    model = stage.model
+    w_c, Xc, _ = _ours(samples[:n])
+    x0 = Xc[0]
+    _, ref = _lsoda(model, x0, t, Z, 1e-11, restart=True)
+    scale = _scales(model, ref)
+    e_ours = _err(Xc, ref, scale)
+    print(f'ours over {a.check:g} s: {w_c:.3f} s, error vs reference {e_ours:.2e} '
+          f'(largest rms error over the states, relative to their unit\'s largest rms)')
+    chosen = None
+    for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        w, Xl = _lsoda(model, x0, t, Z, rtol)
+        e = _err(Xl, ref, scale)
+        print(f'LSODA rtol {rtol:g}: {w:.3f} s, error {e:.2e}')
+        if e <= e_ours:
+            chosen = (rtol, w, e)
+            break
+    if chosen is None:
+        chosen = (rtol, w, e)
+        print('LSODA did not reach our accuracy; ratio at its tightest setting tried')
+    ratio = chosen[1] / w_c
+    print(f'ratio LSODA / ours at the same accuracy: {ratio:.1f}x (LSODA rtol {chosen[0]:g})')
+    print(json.dumps({'real_time_factor': rt, 'duration_s': a.duration, 'wall_s': wall,
+                      'check_s': a.check, 'ours_check_wall_s': w_c, 'ours_error': e_ours,
+                      'lsoda_rtol': chosen[0], 'lsoda_wall_s': chosen[1],
+                      'lsoda_error': chosen[2], 'ratio_vs_lsoda': ratio}))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,821 @@
+"""Nonlinear bond-graph elements and the nonlinear state equations ``x' = f(x, u)``.
+
+Elements (data, like the linear ones; the linear generator
+:func:`~suspension_sim.bondgraph.equations.state_space` sees each as its linear limit):
+
+* :class:`MTF` -- modulated transformer, ``f1 = m(x) f0``, ``e0 = m(x) e1``; its modulus law
+  (:class:`BodyFrameModulus`: the vertical velocity of a body point per body-frame angular
+  velocity, ``(r x g_b(theta, phi))_a``) has a small-angle value ``value0`` that the linear
+  generator uses.
+* :class:`MGY` -- modulated gyrator (``e0 = r(x) f1``, ``e1 = r(x) f0``); with
+  :class:`StateModulus` (``r = h_a``, an angular momentum) three of them form the Euler
+  junction structure ``-omega x h`` of a rigid body in its own frame; ``value0 = 0``.
+* Laws of one-ports: :class:`OneSidedLaw` (point-contact tyre, ``e = max(0, F0 + k q + c f)``),
+  :class:`SpringLaw` (preload, linear or tabulated spring, bump and rebound stops with
+  their gaps), :class:`DamperLaw` (separate bump and rebound force-velocity tables).
+* Integrated states: :meth:`NonlinearModel` takes ``integrals`` ``(state, unit, terms)``
+  with ``q' = sum c_j(x) f_j`` (Euler-angle rates from the body angular velocities).
+
+Method (:func:`nonlinear_model`). SCAP (:mod:`.causality`) assigns causality on the graph; the
+bond relations are the linear ones at the linearisation point (moduli ``value0``; nonlinear
+one-port efforts as unknown *pseudo-inputs* ``n``), ``M w = N_x x + N_u u + N_n n``, solved
+once: ``w = W_x x + W_u u + W_n n``. Each pseudo-input is a law evaluated on the bond
+variable it reads (``n = (m(x) - m0) e1`` at an MTF, ``n = law(q, f)`` at a one-port); their
+dependencies (``W_n``) are ordered once (a cycle is an algebraic loop through nonlinear
+elements: :class:`~msg_tools.errors.ModelError`), so ``f`` is evaluated exactly, level by
+level, for many samples at once. Piecewise-linear laws define *regimes* (contact or not,
+stop engaged or not); :meth:`NonlinearModel.affine` gives each regime's exact affine model
+``x' = A x + B u + c`` (the small-angle, in-regime linearisation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from msg_tools.errors import ModelError
+
+from .elements import GY, TF
+
+__all__ = ['MTF', 'MGY', 'BodyFrameModulus', 'StateModulus', 'EulerRateLaw', 'OneSidedLaw',
+           'SpringLaw', 'DamperLaw', 'NonlinearModel', 'nonlinear_model', 'body_vertical',
+           'switch_affine']
+
+
+# -- modulus laws --------------------------------------------------------------------------
+def body_vertical(theta, phi):
+    """The world vertical in the body frame, ``g_b = R^T e_z``, for ``R = Ry(theta) Rx(phi)``.
+
+    ISO 8855 angles (pitch ``theta`` nose-down positive, roll ``phi`` left-up positive, yaw
+    does not enter): ``g_b = (-sin theta, cos theta sin phi, cos theta cos phi)``; arrays.
+    """
+    ct = np.cos(theta)
+    return -np.sin(theta), ct * np.sin(phi), ct * np.cos(phi)
+
+
+class _Ctx:
+    """Columns of a state array ``X`` (k, n) by name, with cached trigonometry."""
+
+    def __init__(self, X, index):
+        self.X, self.index, self._memo = X, index, {}
+
+    def col(self, name):
+        i = self.index.get(name)
+        return 0.0 if i is None else self.X[:, i]
+
+    def trig(self, name):
+        hit = self._memo.get(name)
+        if hit is None:
+            a = self.col(name)
+            hit = self._memo[name] = (np.cos(a), np.sin(a))
+        return hit
+
+    def vertical(self, theta, phi):
+        key = ('g', theta, phi)
+        hit = self._memo.get(key)
+        if hit is None:
+            ct, st = self.trig(theta) if theta else (1.0, 0.0)
+            cp, sp = self.trig(phi) if phi else (1.0, 0.0)
+            hit = self._memo[key] = (-st, ct * sp, ct * cp)
+        return hit
+
+
+@dataclass(frozen=True)
+class BodyFrameModulus:
+    """Modulus ``(r x g_b)_axis`` of a body point ``r`` (body frame, m) for body-frame angular
+    velocity component ``axis`` (0, 1, 2 = x, y, z) to the point's vertical velocity (m/s per
+    rad/s). Small-angle value ``value0 = (r x e_z)_axis`` = ``(y, -x, 0)``. ``theta``/``phi``:
+    the names of the pitch and roll states ('' when the model lacks the DOF).
+    """
+
+    r: Tuple[float, float, float]
+    axis: int
+    theta: str = 'theta'
+    phi: str = 'phi'
+
+    @property
+    def value0(self) -> float:
+        x, y, _ = self.r
+        return (y, -x, 0.0)[self.axis]
+
+    def value(self, ctx):
+        gx, gy, gz = ctx.vertical(self.theta, self.phi)
+        x, y, h = self.r
+        return ((y * gz - h * gy), (h * gx - x * gz), (x * gy - y * gx))[self.axis]
+
+    @staticmethod
+    def batch_matrix(laws):
+        """``Mg`` (3, S) with ``value = g_b @ Mg`` for laws sharing the angle states:
+        ``Mg[c, s] = eps_{a_s b c} r_{s, b}`` (the cross product is linear in ``g_b``).
+        """
+        Mg = np.zeros((3, len(laws)))
+        for s, law in enumerate(laws):
+            a = law.axis
+            b, c = (a + 1) % 3, (a + 2) % 3
+            Mg[c, s] += law.r[b]
+            Mg[b, s] -= law.r[c]
+        return Mg
+
+    @staticmethod
+    def batch(laws, ctx, Mg):
+        """``value`` of many laws sharing the angle states, (k, len(laws))."""
+        k = ctx.X.shape[0]
+        g = np.empty((k, 3))
+        gx, gy, gz = ctx.vertical(laws[0].theta, laws[0].phi)
+        g[:, 0], g[:, 1], g[:, 2] = gx, gy, gz
+        return g @ Mg
+
+
+@dataclass(frozen=True)
+class StateModulus:
+    """Modulus ``coef * x[state]`` (a gyrator of the Euler junction structure: ``r = h_a``)."""
+
+    state: str
+    coef: float = 1.0
+    value0: float = 0.0
+
+    def value(self, ctx):
+        return self.coef * ctx.col(self.state)
+
+
+@dataclass(frozen=True)
+class EulerRateLaw:
+    """Coefficient of a body-frame rate ``omega_axis`` in the rate of Euler angle ``angle``
+    (``'theta'``: ``theta' = w_y cos phi - w_z sin phi``; ``'phi'``:
+    ``phi' = w_x + (w_y sin phi + w_z cos phi) tan theta``).
+    """
+
+    angle: str
+    axis: int
+    theta: str = 'theta'
+    phi: str = 'phi'
+
+    @property
+    def value0(self) -> float:
+        return 1.0 if (self.angle, self.axis) in (('theta', 1), ('phi', 0)) else 0.0
+
+    def value(self, ctx):
+        cp, sp = ctx.trig(self.phi) if self.phi else (1.0, 0.0)
+        if self.angle == 'theta':
+            return (0.0 * cp, cp, -sp)[self.axis]
+        ct, st = ctx.trig(self.theta) if self.theta else (1.0, 0.0)
+        tt = st / ct
+        return (1.0 + 0.0 * tt, sp * tt, cp * tt)[self.axis]
+
+
+class MTF(TF):
+    """Modulated transformer: ``f1 = m(x) f0``, ``e0 = m(x) e1`` (``law.value``); the linear
+    generator uses ``m = law.value0`` (its small-angle limit).
+    """
+
+    def __init__(self, name: str, law, **kw):
+        super().__init__(name, float(law.value0), **kw)
+        self.mlaw = law
+
+
+class MGY(GY):
+    """Modulated gyrator: ``e0 = r(x) f1``, ``e1 = r(x) f0``; linear limit ``r = law.value0``."""
+
+    def __init__(self, name: str, law, **kw):
+        super().__init__(name, float(law.value0), **kw)
+        self.mlaw = law
+
+
+# -- one-port laws -------------------------------------------------------------------------
+def _table(x, y, what):
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.ndim != 1 or x.shape != y.shape or x.size < 2 or not np.all(np.diff(x) > 0) \
+            or not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ModelError(f'{what}: a table of >= 2 points with strictly increasing abscissae '
+                         f'and finite values expected')
+    return x, y
+
+
+def _interp(v, x, y):
+    """Piecewise-linear ``y(v)`` through the table, extrapolated with the end slopes."""
+    out = np.interp(v, x, y)
+    lo, hi = v < x[0], v > x[-1]
+    if np.any(lo):
+        out = np.where(lo, y[0] + (v - x[0]) * (y[1] - y[0]) / (x[1] - x[0]), out)
+    if np.any(hi):
+        out = np.where(hi, y[-1] + (v - x[-1]) * (y[-1] - y[-2]) / (x[-1] - x[-2]), out)
+    return out
+
+
+@dataclass(frozen=True)
+class OneSidedLaw:
+    """Point contact that transmits no tension: ``e = max(0, F0 + k q + c f)`` (N) for the
+    compression ``q`` (m, from the static state) and its rate ``f`` (m/s). Regimes: 1 in
+    contact, 0 off. ``gain`` (``k``) is the linear generator's coefficient.
+    """
+
+    stiffness: float
+    damping: float = 0.0
+    preload: float = 0.0
+    switching = True
+
+    @property
+    def reads_flow(self) -> bool:
+        return self.damping != 0.0
+
+    @property
+    def gain(self) -> float:
+        return self.stiffness
+
+    def unclipped(self, q, f):
+        e = self.preload + self.stiffness * q
+        return e if f is None or self.damping == 0.0 else e + self.damping * f
+
+    def effort(self, q, f):
+        return np.maximum(self.unclipped(q, f), 0.0)
+
+    @staticmethod
+    def batch_effort(laws, Q, F):
+        """``effort`` of many contacts at once: ``Q``, ``F`` (k, S) (``F`` None: no damping)."""
+        e = np.array([law.preload for law in laws]) + Q * np.array([law.stiffness
+                                                                    for law in laws])
+        if F is not None:
+            e += F * np.array([law.damping for law in laws])
+        return np.maximum(e, 0.0, out=e)
+
+    def regime(self, q, f):
+        return (self.unclipped(q, f) > 0.0).astype(np.int8)
+
+    def switch(self, q, f, regime):
+        """Switching function (sign change = regime change) of the current regime."""
+        return self.unclipped(q, f)
+
+    def affine(self, regime):
+        """``(dq, df, e0)``: ``e = dq q + df f + e0`` in ``regime`` (the exact law there)."""
+        if regime:
+            return self.stiffness, self.damping, self.preload
+        return 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class SpringLaw:
+    """Suspension spring (tension positive, ``q`` extension from the static state, m):
+    ``e = -F0 + s(q) + stops`` with ``s = k q`` or a table ``table_q`` (m) -> ``table_e`` (N,
+    through 0 at 0; extrapolated with the end slopes), a bump stop engaging at ``q <
+    -bump_gap`` and a rebound stop at ``q > rebound_gap`` (stiffness ``stop_stiffness``
+    N/m each). Regimes: 0 free, 1 bump stop, 2 rebound stop; the table is a smooth
+    remainder, not a regime.
+    """
+
+    stiffness: float
+    preload: float = 0.0
+    table_q: Optional[Tuple[float, ...]] = None
+    table_e: Optional[Tuple[float, ...]] = None
+    bump_gap: float = np.inf
+    rebound_gap: float = np.inf
+    stop_stiffness: float = 0.0
+    reads_flow = False
+
+    def __post_init__(self):
+        if (self.table_q is None) != (self.table_e is None):
+            raise ModelError('SpringLaw: give both table_q and table_e or neither')
+        if self.table_q is not None:
+            _table(self.table_q, self.table_e, 'SpringLaw table')
+
+    @property
+    def switching(self) -> bool:
+        return self.stop_stiffness > 0 and (np.isfinite(self.bump_gap)
+                                            or np.isfinite(self.rebound_gap))
+
+    @property
+    def gain(self) -> float:
+        return self.stiffness
+
+    def spring(self, q):
+        if self.table_q is None:
+            return self.stiffness * q
+        return _interp(q, np.asarray(self.table_q), np.asarray(self.table_e))
+
+    def effort(self, q, f=None):
+        e = -self.preload + self.spring(q)
+        if self.stop_stiffness > 0:
+            e = e + self.stop_stiffness * (np.minimum(q + self.bump_gap, 0.0)
+                                           + np.maximum(q - self.rebound_gap, 0.0))
+        return e
+
+    @staticmethod
+    def batch_effort(laws, Q, F):
+        """``effort`` of many springs at once (``Q`` (k, S)); tables per spring."""
+        out = np.empty(Q.shape)
+        for j, law in enumerate(laws):
+            out[:, j] = law.effort(Q[:, j])
+        return out
+
+    def regime(self, q, f=None):
+        q = np.asarray(q)
+        out = np.zeros(q.shape, dtype=np.int8)
+        if self.switching:
+            out[q < -self.bump_gap] = 1
+            out[q > self.rebound_gap] = 2
+        return out
+
+    def switch(self, q, f, regime):
+        if regime == 1:
+            return -(q + self.bump_gap)
+        if regime == 2:
+            return q - self.rebound_gap
+        return np.minimum(q + self.bump_gap, self.rebound_gap - q)
+
+    def affine(self, regime):
+        k, e0 = self.stiffness, -self.preload
+        if regime == 1:
+            return k + self.stop_stiffness, 0.0, e0 + self.stop_stiffness * self.bump_gap
+        if regime == 2:
+            return k + self.stop_stiffness, 0.0, e0 - self.stop_stiffness * self.rebound_gap
+        return k, 0.0, e0
+
+
+@dataclass(frozen=True)
+class DamperLaw:
+    """Damper ``e(f)`` (N, tension positive; ``f`` extension rate m/s): rebound ``f > 0``
+    ``e = F_reb(f)``, bump ``f < 0`` ``e = -F_bump(-f)``; tables of speed (m/s, from 0) and
+    force (N, >= 0) as suppliers publish them, extrapolated with the end slopes; ``damping``
+    (N s/m) is the linear coefficient (the regime models' tangent; the difference is a
+    smooth remainder).
+    """
+
+    damping: float
+    bump: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None
+    rebound: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None
+    reads_flow = True
+    switching = False
+
+    def __post_init__(self):
+        for side in (self.bump, self.rebound):
+            if side is not None:
+                v, F = _table(side[0], side[1], 'DamperLaw table')
+                if v[0] != 0.0 or F[0] != 0.0 or (F < 0).any():
+                    raise ModelError('DamperLaw table: speeds from 0 m/s, forces >= 0 N '
+                                     'starting at 0')
+
+    @property
+    def gain(self) -> float:
+        return self.damping
+
+    def effort(self, q, f):
+        f = np.asarray(f, dtype=float)
+        out = self.damping * f
+        if self.rebound is not None:
+            v, F = self.rebound
+            out = np.where(f > 0, _interp(f, np.asarray(v), np.asarray(F)), out)
+        if self.bump is not None:
+            v, F = self.bump
+            out = np.where(f < 0, -_interp(-f, np.asarray(v), np.asarray(F)), out)
+        return out
+
+    def affine(self, regime):
+        return 0.0, self.damping, 0.0
+
+
+# -- the generator -------------------------------------------------------------------------
+@dataclass
+class _Site:
+    kind: str           # 'mtf', 'mgy', 'C', 'R'
+    name: str
+    law: object
+    rows: Tuple[int, ...]           # pseudo-input indices
+    reads: Tuple[int, ...]          # bond variable index read by each pseudo-input
+    state: Optional[int] = None     # state column (C)
+
+
+class NonlinearModel:
+    """``x' = f(x, u)`` of a bond graph with nonlinear elements; see the module docstring.
+
+    Attributes
+    ----------
+    state_names, state_units, input_names, input_units : tuple of str
+    constants : dict
+        Constant sources (name -> value) folded into ``f``.
+    switching_sites : tuple of str
+        Names of the elements whose laws have regimes (in the regime tuple's order).
+    """
+
+    def __init__(self, graph, states, state_units, inputs, input_units, W, site_list,
+                 state_src, integrals, const_u, levels, n_pseudo):
+        self.graph = graph
+        self.state_names, self.state_units = tuple(states), tuple(state_units)
+        self.input_names, self.input_units = tuple(inputs), tuple(input_units)
+        self.n_states, self.n_inputs = len(states), len(inputs)
+        self._W = W                      # (2nb, n + m + npseudo + 1): last column constants
+        self._sites = site_list
+        self._state_src = state_src      # (kind, bond) per state, or ('int', k)
+        self._integrals = integrals      # [(state index, [(bond flow var, law)])]
+        self._const = const_u
+        self._levels = levels
+        self._np = n_pseudo
+        self.index = {s: i for i, s in enumerate(states)}
+        self.switching_sites = tuple(s.name for s in site_list
+                                     if s.kind == 'C' and getattr(s.law, 'switching', False))
+        self._switch = [s for s in site_list if s.kind == 'C' and getattr(s.law, 'switching',
+                                                                          False)]
+        n, m = self.n_states, self.n_inputs
+        self._Wx, self._Wu = W[:, :n], W[:, n:n + m]
+        self._Wn, self._W1 = W[:, n + m:n + m + n_pseudo], W[:, -1]
+        rows = []
+        for kind, b in state_src:
+            rows.append(2 * b if kind == 'e' else 2 * b + 1 if kind == 'f' else -1)
+        self._srow = np.array(rows)
+        # the bond variables the derivatives need, as contiguous products
+        need = sorted(set(self._srow[self._srow >= 0].tolist())
+                      | {var for _, terms in integrals for var, _ in terms})
+        self._need = {v: i for i, v in enumerate(need)}
+        self._Ws = tuple(np.ascontiguousarray(Wp[need].T) for Wp in
+                         (self._Wx, self._Wu, self._Wn))
+        self._W1s = self._W1[need].copy()
+        self._vars = {}
+        self._plan_cache = None
+        self._dcols = None
+
+    # -- evaluation ------------------------------------------------------------------------
+    def _var(self, v, X, U, Npseudo):
+        vec = self._vars.get(v)
+        if vec is None:
+            nz = np.flatnonzero(self._Wn[v])
+            vec = self._vars[v] = (self._Wx[v].copy(), self._Wu[v].copy(), nz,
+                                   self._Wn[v][nz].copy(), float(self._W1[v]))
+        out = X @ vec[0] + U @ vec[1] + vec[4]
+        if vec[2].size:
+            out += Npseudo[:, vec[2]] @ vec[3]
+        return out
+
+    def _plan(self):
+        """Per level: the read variables as one product, the modulated units in groups."""
+        plan = []
+        for level in self._levels:
+            reads = [s.reads[j] if s.reads else -1 for s, j in level]
+            cols = [v for v in reads if v >= 0]
+            Wx = np.ascontiguousarray(self._Wx[cols].T)
+            Wu = np.ascontiguousarray(self._Wu[cols].T)
+            Wn = self._Wn[cols]
+            nzn = np.flatnonzero(np.abs(Wn).sum(axis=0))
+            Wn = np.ascontiguousarray(Wn[:, nzn].T)
+            W1 = self._W1[cols].copy()
+            pos = {}
+            c = 0
+            for u, v in enumerate(reads):
+                if v >= 0:
+                    pos[u] = c
+                    c += 1
+            groups = {}
+            ports = []
+            for u, (s, j) in enumerate(level):
+                if s.kind in ('mtf', 'mgy'):
+                    key = type(s.law) if hasattr(type(s.law), 'batch') else (s.law,)
+                    groups.setdefault(key, []).append((s.law, s.rows[j], pos[u]))
+                else:
+                    ports.append((s, pos.get(u)))
+            # one-ports of one law class evaluated together
+            pgroups = {}
+            for s, c in ports:
+                key = (type(s.law), c is None, s.state is None)
+                pgroups.setdefault(key, []).append((s, c))
+            plist = []
+            for (cls, no_flow, no_state), items in pgroups.items():
+                laws = [s.law for s, _ in items]
+                rows = np.array([s.rows[0] for s, _ in items])
+                cols = None if no_flow else np.array([c for _, c in items])
+                states = None if no_state else np.array([s.state for s, _ in items])
+                batch = getattr(cls, 'batch_effort', None) if len(items) > 1 else None
+                plist.append((laws, rows, cols, states, batch, items))
+            glist = []
+            for key, items in groups.items():
+                laws = [it[0] for it in items]
+                Mg = type(laws[0]).batch_matrix(laws) if hasattr(type(laws[0]), 'batch') \
+                    else None
+                glist.append((laws, np.array([it[1] for it in items]),
+                              np.array([it[2] for it in items]),
+                              np.array([law.value0 for law in laws]), Mg))
+            plan.append((Wx, Wu, nzn, Wn, W1, glist, plist))
+        return plan
+
+    def pseudo(self, X, U):
+        """Pseudo-inputs ``n`` (k, n_pseudo) at states ``X`` (k, n) and inputs ``U`` (k, m)."""
+        if self._plan_cache is None:
+            self._plan_cache = self._plan()
+        k = X.shape[0]
+        N = np.zeros((k, self._np))
+        ctx = _Ctx(X, self.index)
+        for Wx, Wu, nzn, Wn, W1, groups, ports in self._plan_cache:
+            V = X @ Wx + U @ Wu + W1
+            if nzn.size:
+                V += N[:, nzn] @ Wn
+            for laws, rows, cols, v0, Mg in groups:
+                if Mg is not None:
+                    mod = type(laws[0]).batch(laws, ctx, Mg)
+                else:
+                    mod = np.reshape(laws[0].value(ctx), (-1, 1))
+                N[:, rows] = (mod - v0) * V[:, cols]
+            for laws, rows, cols, states, batch, items in ports:
+                if batch is not None:
+                    N[:, rows] = batch(laws, None if states is None else X[:, states],
+                                       None if cols is None else V[:, cols])
+                    continue
+                for s, c in items:
+                    f = V[:, c] if c is not None else None
+                    q = X[:, s.state] if s.state is not None else None
+                    N[:, s.rows[0]] = s.law.effort(q, f)
+        return N, ctx
+
+    def bond_variables(self, X, U, N=None):
+        """All bond efforts and flows ``w`` (k, 2 nb): ``e`` of bond b at ``2b``, ``f`` at
+        ``2b + 1``.
+        """
+        if N is None:
+            N, _ = self.pseudo(X, U)
+        return X @ self._Wx.T + U @ self._Wu.T + N @ self._Wn.T + self._W1
+
+    def derivatives(self, X, U):
+        """``x'`` (k, n) at states ``X`` (k, n) and inputs ``U`` (k, m) (SI units)."""
+        X = np.atleast_2d(X)
+        U = np.atleast_2d(U)
+        N, ctx = self.pseudo(X, U)
+        Wx, Wu, Wn = self._Ws
+        w = X @ Wx + U @ Wu + N @ Wn + self._W1s
+        need = self._need
+        D = np.empty(X.shape, dtype=float)
+        if self._dcols is None:
+            have = np.flatnonzero(self._srow >= 0)
+            self._dcols = (have, np.array([need[r] for r in self._srow[have]]))
+        D[:, self._dcols[0]] = w[:, self._dcols[1]]
+        for i, terms in self._integrals:
+            acc = 0.0
+            for var, law in terms:
+                acc = acc + law.value(ctx) * w[:, need[var]]
+            D[:, i] = acc
+        return D
+
+    def regimes(self, X, U):
+        """Regime of every switching site at each sample, (k, n_switch) int8."""
+        X, U = np.atleast_2d(X), np.atleast_2d(U)
+        out = np.zeros((X.shape[0], len(self._switch)), dtype=np.int8)
+        if not self._switch:
+            return out
+        N, _ = self.pseudo(X, U)
+        for j, s in enumerate(self._switch):
+            f = self._var(s.reads[0], X, U, N) if s.reads else None
+            out[:, j] = s.law.regime(X[:, s.state], f)
+        return out
+
+    def switch_values(self, X, U, regime):
+        """Switching functions (k, n_switch) of ``regime``: a sign change marks an event."""
+        X, U = np.atleast_2d(X), np.atleast_2d(U)
+        out = np.zeros((X.shape[0], len(self._switch)))
+        N, _ = self.pseudo(X, U)
+        for j, s in enumerate(self._switch):
+            f = self._var(s.reads[0], X, U, N) if s.reads else None
+            out[:, j] = s.law.switch(X[:, s.state], f, regime[j])
+        return out
+
+    def site_efforts(self, X, U, name):
+        """The effort of switching site ``name`` (e.g. a tyre's contact force, N)."""
+        X, U = np.atleast_2d(X), np.atleast_2d(U)
+        N, _ = self.pseudo(X, U)
+        for s in self._sites:
+            if s.name == name:
+                return N[:, s.rows[0]]
+        raise ModelError(f'no nonlinear element {name!r}')
+
+    # -- regime models ---------------------------------------------------------------------
+    def affine(self, regime: Sequence[int] = None):
+        """``(A, B, c)`` of ``x' = A x + B u + c``: the exact model in ``regime`` (a tuple,
+        one entry per :attr:`switching_sites`; default all 1 = in contact, free of stops...
+        given explicitly by callers) at the linearisation point (moduli ``value0``, laws
+        replaced by their in-regime affine form).
+        """
+        n, m, npn = self.n_states, self.n_inputs, self._np
+        regime = tuple(regime) if regime is not None else tuple(
+            1 if isinstance(s.law, OneSidedLaw) else 0 for s in self._switch)
+        reg = {s.name: r for s, r in zip(self._switch, regime)}
+        # n = S v + T x + c0  for the read variables v
+        S = np.zeros((npn, 2 * len(self.graph.bonds)))
+        T = np.zeros((npn, n))
+        c0 = np.zeros(npn)
+        for s in self._sites:
+            if s.kind in ('mtf', 'mgy'):
+                continue                       # zero at the linearisation point
+            dq, df, e0 = s.law.affine(reg.get(s.name, 0))
+            r = s.rows[0]
+            if s.reads:
+                S[r, s.reads[0]] = df
+            if s.state is not None:
+                T[r, s.state] = dq
+            c0[r] = e0
+        L = np.eye(npn) - S @ self._Wn
+        Nx = np.linalg.solve(L, S @ self._Wx + T)
+        Nu = np.linalg.solve(L, S @ self._Wu)
+        N1 = np.linalg.solve(L, S @ self._W1 + c0)
+        Wx = self._Wx + self._Wn @ Nx
+        Wu = self._Wu + self._Wn @ Nu
+        W1 = self._W1 + self._Wn @ N1
+        A, B, c = np.zeros((n, n)), np.zeros((n, m)), np.zeros(n)
+        for i, row in enumerate(self._srow):
+            if row >= 0:
+                A[i], B[i], c[i] = Wx[row], Wu[row], W1[row]
+        for i, terms in self._integrals:
+            for var, law in terms:
+                A[i] += law.value0 * Wx[var]
+                B[i] += law.value0 * Wu[var]
+                c[i] += law.value0 * W1[var]
+        return A, B, c
+
+
+def nonlinear_model(graph, input_order: Optional[Sequence[str]] = None,
+                    integrals: Sequence[Tuple[str, str, Sequence]] = (),
+                    constants: Optional[Dict[str, float]] = None) -> NonlinearModel:
+    """Causality (SCAP) and the nonlinear state equations of ``graph``.
+
+    Parameters
+    ----------
+    graph : BondGraph
+        May hold :class:`MTF`, :class:`MGY` and one-ports with nonlinear laws.
+    input_order : sequence of str, optional
+        The order of the (non-constant) inputs.
+    integrals : sequence of (state_name, unit, terms)
+        Extra states ``q' = sum law_j(x) f_j`` with ``terms = [(element, port, law)]``
+        (``law.value(ctx)``, ``law.value0``), e.g. Euler angles from body-frame rates.
+    constants : dict, optional
+        Inputs held constant (e.g. gravity efforts ``Se``), name -> value (SI).
+
+    Returns
+    -------
+    NonlinearModel
+    """
+    graph.assign_causality()
+    constants = dict(constants or {})
+    nb = len(graph.bonds)
+    states, units, src, inputs, in_units = [], [], [], [], []
+    sidx = {}
+    for name, el in graph.elements.items():
+        if el.kind in ('C', 'I'):
+            sidx[name] = len(states)
+            states.append(el.state_name)
+            units.append(el.state_unit)
+            src.append(('f' if el.kind == 'C' else 'e', graph.bond_of(name, 0).index))
+        elif el.kind == 'IField':
+            for port in range(el.fixed_ports):
+                states.append(el.state_names[port])
+                units.append(el.state_unit)
+                src.append(('e', graph.bond_of(name, port).index))
+        elif el.kind in ('Se', 'Sf') and el.input_name not in constants:
+            inputs.append(el.input_name)
+            in_units.append(el.input_unit)
+    for name, unit in graph.extra_inputs:
+        inputs.append(name)
+        in_units.append(unit)
+    for sname, unit, _ in integrals:
+        states.append(sname)
+        units.append(unit)
+        src.append(('int', len(states) - 1))
+    if len(set(states)) != len(states) or len(set(inputs)) != len(inputs):
+        raise ModelError(f'{graph.name}: duplicate state or input names')
+    if input_order is not None:
+        if sorted(input_order) != sorted(inputs):
+            raise ModelError(f'{graph.name}: input_order {list(input_order)} does not match '
+                             f'inputs {inputs}')
+        in_units = [in_units[inputs.index(i)] for i in input_order]
+        inputs = list(input_order)
+    n, m = len(states), len(inputs)
+    iin = {v: i for i, v in enumerate(inputs)}
+
+    def E(b):
+        return 2 * b
+
+    def F(b):
+        return 2 * b + 1
+
+    # pseudo-inputs: count first
+    sites: List[_Site] = []
+    npn = 0
+    M = np.zeros((2 * nb, 2 * nb))
+    rhs_rows = []                      # (row, column kind, index, coef)
+    row = 0
+    for name, el in graph.elements.items():
+        ports = graph.ports(name)
+        if el.kind in ('Se', 'Sf'):
+            b = ports[0]
+            M[row, E(b) if el.kind == 'Se' else F(b)] = 1.0
+            if el.input_name in constants:
+                rhs_rows.append((row, 'c', 0, constants[el.input_name]))
+            else:
+                rhs_rows.append((row, 'u', iin[el.input_name], 1.0))
+            row += 1
+        elif el.kind in ('C', 'R'):
+            b = ports[0]
+            M[row, E(b)] = 1.0
+            law = el.law
+            linear = type(law).__name__ == 'LinearLaw'
+            if linear and el.kind == 'C':
+                rhs_rows.append((row, 'x', sidx[name], law.gain))
+            elif linear:
+                M[row, F(b)] = -law.gain
+            else:
+                reads = (F(b),) if getattr(law, 'reads_flow', el.kind == 'R') else ()
+                sites.append(_Site(el.kind, name, law, (npn,), reads,
+                                   sidx.get(name) if el.kind == 'C' else None))
+                rhs_rows.append((row, 'n', npn, 1.0))
+                npn += 1
+            row += 1
+        elif el.kind == 'I':
+            b = ports[0]
+            M[row, F(b)] = 1.0
+            rhs_rows.append((row, 'x', sidx[name], el.law.gain))
+            row += 1
+        elif el.kind == 'IField':
+            G = el.law.gain
+            base = states.index(el.state_names[0])
+            for i in range(el.fixed_ports):
+                M[row, F(ports[i])] = 1.0
+                for j in range(el.fixed_ports):
+                    rhs_rows.append((row, 'x', base + j, G[i, j]))
+                row += 1
+        elif el.kind in ('TF', 'GY'):
+            b0, b1 = ports[0], ports[1]
+            mod = el.modulus
+            if el.kind == 'TF':          # e0 = m e1, f1 = m f0
+                M[row, E(b0)], M[row, E(b1)] = 1.0, -mod
+                M[row + 1, F(b1)], M[row + 1, F(b0)] = 1.0, -mod
+                reads = (E(b1), F(b0))
+            else:                        # e0 = r f1, e1 = r f0
+                M[row, E(b0)], M[row, F(b1)] = 1.0, -mod
+                M[row + 1, E(b1)], M[row + 1, F(b0)] = 1.0, -mod
+                reads = (F(b1), F(b0))
+            law = getattr(el, 'mlaw', None)
+            if law is not None:
+                sites.append(_Site('mtf' if el.kind == 'TF' else 'mgy', name, law,
+                                   (npn, npn + 1), reads))
+                rhs_rows.append((row, 'n', npn, 1.0))
+                rhs_rows.append((row + 1, 'n', npn + 1, 1.0))
+                npn += 2
+            row += 2
+        elif el.kind in ('0', '1'):
+            common, summed = (E, F) if el.kind == '0' else (F, E)
+            idx = [ports[p] for p in sorted(ports)]
+            for b in idx[1:]:
+                M[row, common(idx[0])], M[row, common(b)] = 1.0, -1.0
+                row += 1
+            for b in idx:
+                M[row, summed(b)] = 1.0 if graph.bonds[b].head == name else -1.0
+            row += 1
+        else:
+            raise ModelError(f'{graph.name}: unsupported element {el!r}')
+    N = np.zeros((2 * nb, n + m + npn + 1))
+    for r, kind, i, coef in rhs_rows:
+        col = {'x': i, 'u': n + i, 'n': n + m + i, 'c': n + m + npn}[kind]
+        N[r, col] += coef
+    if not np.isfinite(np.linalg.cond(M)) or np.linalg.cond(M) > 1e13:
+        raise ModelError(f'{graph.name}: unresolved algebraic loop: the bond relations are '
+                         f'singular')
+    W = np.linalg.solve(M, N)
+    W[np.abs(W) < 1e-14 * max(1.0, np.abs(W).max())] = 0.0
+    Wn = W[:, n + m:n + m + npn]
+    # dependency levels of the pseudo-inputs (each row on its own: an MTF's effort row and
+    # flow row read different variables)
+    punits = [(s, j) for s in sites for j in range(len(s.rows))]
+    deps = [set(np.flatnonzero(Wn[s.reads[j]]).tolist()) if s.reads else set()
+            for s, j in punits]
+    done: set = set()
+    levels = []
+    remaining = list(range(len(punits)))
+    while remaining:
+        ready = [u for u in remaining if all(r in done for r in deps[u])]
+        if not ready:
+            names = ', '.join(sorted({punits[u][0].name for u in remaining}))
+            raise ModelError(f'{graph.name}: algebraic loop through nonlinear elements '
+                             f'{names}')
+        levels.append([punits[u] for u in ready])
+        for u in ready:
+            done.add(punits[u][0].rows[punits[u][1]])
+        remaining = [u for u in remaining if u not in ready]
+    ints = []
+    for sname, _, terms in integrals:
+        tt = []
+        for el, port, law in terms:
+            tt.append((F(graph.bond_of(el, port).index), law))
+        ints.append((states.index(sname), tt))
+    return NonlinearModel(graph, states, units, inputs, in_units, W, sites, src, ints,
+                          constants, levels, npn)
+
+
+def switch_affine(model: NonlinearModel):
+    """Per switching site: ``(law, q column, flow)`` with ``flow = (fx (n,), fu (m,), f1)``
+    the exact affine flow the law reads (None when it reads none); a flow that depends on
+    nonlinear efforts is a :class:`~msg_tools.errors.ModelError` (not supported).
+    """
+    out = []
+    for s in model._switch:
+        flow = None
+        if s.reads:
+            v = s.reads[0]
+            if np.any(model._Wn[v] != 0):
+                raise ModelError(f'{model.graph.name}: the flow of {s.name!r} depends on '
+                                 f'nonlinear elements')
+            flow = (model._Wx[v].copy(), model._Wu[v].copy(), float(model._W1[v]))
+        out.append((s.law, s.state, flow))
+    return out

@@ -1,0 +1,694 @@
+"""The nonlinear vehicle: large body angles, one-sided tyres, stops, tables (pure; no ROS).
+
+Model (:func:`suspension_sim.vehicle.build_nonlinear_vehicle`, a bond graph of
+:mod:`suspension_sim.bondgraph` with its nonlinear elements, :mod:`.bondgraph.nonlinear`): the
+body is a
+rigid body whose angular momenta ``h = J omega`` are states in its own frame (an ``IField``,
+``J = diag(Ixx, Iyy, Izz)``), with the Euler junction structure ``-omega x h`` (three
+modulated gyrators). Its orientation is ``R = Rz(psi) Ry(theta) Rx(phi)`` (the thesis'
+yaw-pitch-roll sequence, sec. 3.6.2); pitch ``theta`` and roll ``phi`` are integrated from
+the body rates (``theta' = w_y cos phi - w_z sin phi``, ``phi' = w_x + (w_y sin phi +
+w_z cos phi) tan theta``); yaw enters no force and is not integrated. Each corner's
+suspension joins the body point ``r_i`` to its wheel: the point's vertical velocity is
+``heave' + (r_i x g_b) . omega`` with ``g_b = R^T e_z`` (modulated transformers, the gtl
+block of the thesis' Fig. 3-24: the vertical suspension force enters the body frame as the
+torque ``(r_i x g_b) F``), so at small angles the moduli are the lever arms ``(y, -x, 0)``
+of the linear model. Gravity and the static preloads are explicit (the one-sided tyre needs
+the absolute load): tyre ``max(0, F_static + k_t q + c_t q')``, suspension spring ``-F0 +
+k q`` (or a table) plus bump/rebound stops past their gaps, damper ``c f`` or separate bump
+and rebound force-velocity tables. Wheels and suspension forces are vertical (world);
+body x, y are held (vertical forces do not move them), yaw is free (no yaw torque is
+applied: only the gyroscopic coupling).
+
+Simulation (:class:`NonlinearSimulator`): ``x' = A_r x + B_r s + c_r + g(x)`` with ``(A_r, B_r,
+c_r)`` the exact affine model of the current regime ``r`` (which tyres touch the road, which
+stops are engaged; :meth:`NonlinearModel.affine`) and ``g`` the smooth remainder (angles,
+tables). Within a regime each step is the exact discretisation of the affine part (road
+elevation linear between samples, its slope ``s`` constant) plus the remainder linear
+between samples (exponential trapezoidal rule, implicit): solved for a whole window of
+samples at once by waveform relaxation (scan, evaluate ``g`` vectorised, rescan until the
+states change by less than ``rtol``). Regime changes (lift-off, touch-down, stop contact)
+are located inside the step (secant on the exactly affine switching function along an
+RK4 solution of the regime's affine ODE with the remainder held) and the step is finished
+in the new regime. Block-invariant (the discrete solution does not depend on the windows),
+explicit JSON state. docs/vehicle.md, "Nonlinear vehicle".
+"""
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from msg_tools.errors import ModelError, ParameterError, StateError
+
+from .bondgraph import C, I, IField, One, R, Se, Sf, TF, Zero
+from .bondgraph.elements import LinearLaw
+from .bondgraph.graph import BondGraph
+from .bondgraph.nonlinear import (MGY, MTF, BodyFrameModulus, DamperLaw, EulerRateLaw,
+                                  OneSidedLaw, SpringLaw, StateModulus, nonlinear_model,
+                                  switch_affine)
+
+__all__ = ['NonlinearVehicle', 'NonlinearSimulator']
+
+_N = 'vehicle_sim'
+
+
+class NonlinearVehicle:
+    """The nonlinear vehicle model of a validated ``vehicle_sim`` section ``p``, its
+    ``corners`` and static tyre loads [N] (:func:`suspension_sim.vehicle.static_tyre_loads`),
+    ``gravity`` [m/s^2]; built by :func:`suspension_sim.vehicle.build_nonlinear_vehicle`.
+
+    Attributes
+    ----------
+    model : NonlinearModel
+        ``x' = f(x, s)``; inputs ``zd_<c>`` (m/s, the road slope under each tyre).
+    corners, dofs : tuple of str
+    G, P : ndarray
+        Small-angle corner kinematics ``(1, -x, y)`` per corner and its pseudo-inverse.
+    """
+
+    def __init__(self, p: Dict, corners, static_tyre_loads: Dict[str, float], gravity: float):
+        model = p['model']
+        GRAVITY = gravity
+        if model not in ('quarter_car', 'half_car', 'full_car'):
+            raise ParameterError(f'{_N}.model', 'quarter_car, half_car or full_car with '
+                                 'dynamics nonlinear', model)
+        corners = tuple(corners)
+        idx = [('fl', 'fr', 'rl', 'rr').index(c) for c in corners]
+        x = np.array(p['corner_x'])[idx]
+        y = np.array(p['corner_y'])[idx]
+        g = BondGraph(f'{model} (nonlinear)')
+        Mb = p['body_mass']
+        if model == 'quarter_car':
+            a, b = p['corner_x'][0], -p['corner_x'][2]
+            Mb = Mb * b / (a + b) / 2.0
+            dofs = ('heave',)
+        elif model == 'half_car':
+            Mb = Mb / 2.0
+            dofs = ('heave', 'pitch')
+        else:
+            dofs = ('heave', 'pitch', 'roll')
+        self.dofs, self.corners, self.mass = dofs, corners, Mb
+        consts = {'gravity_body': -Mb * GRAVITY}
+        g.add(One('heave', unit_f='m/s'))
+        g.add(I('I_heave', Mb, state_name='p_heave', state_unit='N s'))
+        g.bond('heave', 'I_heave')
+        g.add(Se('gravity_body', unit='N'))
+        g.bond('gravity_body', 'heave')
+        theta = 'pitch' if 'pitch' in dofs else ''
+        phi = 'roll' if 'roll' in dofs else ''
+        if model == 'full_car':
+            J = np.diag([p['body_roll_inertia'], p['body_pitch_inertia'],
+                         p['body_yaw_inertia']])
+            self.inertia = np.diag(J).copy()
+            for j in ('roll', 'pitch', 'yaw'):
+                g.add(One(f'w_{j}', unit_f='rad/s'))
+            g.add(IField('J_body', J, state_names=('p_roll', 'p_pitch', 'p_yaw'),
+                         state_unit='kg m^2/s'))
+            for j in ('roll', 'pitch', 'yaw'):
+                g.bond(f'w_{j}', 'J_body')
+            # Euler junction structure -omega x h: MGY_a (modulus h_a) from the next axis'
+            # junction to the one after it
+            for a, (s0, s1) in zip(('roll', 'pitch', 'yaw'),
+                                   (('pitch', 'yaw'), ('yaw', 'roll'), ('roll', 'pitch'))):
+                g.add(MGY(f'EJS_{a}', StateModulus(f'p_{a}')))
+                g.bond(f'w_{s0}', f'EJS_{a}')
+                g.bond(f'EJS_{a}', f'w_{s1}')
+            axes = (('w_roll', 0), ('w_pitch', 1), ('w_yaw', 2))
+            integrals = [(name, 'rad', [('J_body', a, EulerRateLaw(angle, a, theta, phi))
+                                        for a in range(3)])
+                         for name, angle in (('pitch', 'theta'), ('roll', 'phi'))]
+        elif model == 'half_car':
+            g.add(One('w_pitch', unit_f='rad/s'))
+            g.add(I('I_pitch', p['body_pitch_inertia'] / 2.0, state_name='p_pitch',
+                    state_unit='kg m^2/s'))
+            g.bond('w_pitch', 'I_pitch')
+            self.inertia = np.array([np.nan, p['body_pitch_inertia'] / 2.0, np.nan])
+            axes = (('w_pitch', 1),)
+            rate = EulerRateLaw('theta', 1, theta, phi)
+            integrals = [('pitch', 'rad', [('I_pitch', 0, rate)])]
+        else:
+            axes = ()
+            integrals = []
+            self.inertia = np.full(3, np.nan)
+        self.static_tyre = np.array([static_tyre_loads[c] for c in corners])
+        m_u = np.array(p['unsprung_mass'])[idx]
+        self.static_spring = self.static_tyre - m_u * GRAVITY
+        tables = _damper_tables(p)
+        spring_tables = _spring_tables(p)
+        for n, (c, i) in enumerate(zip(corners, idx)):
+            consts[f'gravity_{c}'] = -m_u[n] * GRAVITY
+            g.add(Sf(f'road_{c}', input_name=f'zd_{c}', unit='m/s'))
+            g.add(One(f'unsprung_{c}', unit_f='m/s'))
+            g.add(I(f'I_unsprung_{c}', m_u[n], state_name=f'p_unsprung_{c}',
+                    state_unit='N s'))
+            g.bond(f'unsprung_{c}', f'I_unsprung_{c}')
+            g.add(Se(f'gravity_{c}', unit='N'))
+            g.bond(f'gravity_{c}', f'unsprung_{c}')
+            # tyre: road -> wheel, one-sided point contact (compression q_tire)
+            g.add(Zero(f'tire_{c}'))
+            g.bond(f'road_{c}', f'tire_{c}')
+            g.add(One(f'tire_{c}_rel'))
+            g.bond(f'tire_{c}', f'tire_{c}_rel')
+            g.add(TF(f'TF_tire_{c}_b', -1.0))
+            g.bond(f'unsprung_{c}', f'TF_tire_{c}_b')
+            g.bond(f'TF_tire_{c}_b', f'tire_{c}')
+            g.add(C(f'C_tire_{c}', 1.0 / p['tire_stiffness'][i],
+                    law=OneSidedLaw(p['tire_stiffness'][i], p['tire_damping'][i],
+                                    float(self.static_tyre[n])),
+                    state_name=f'q_tire_{c}', state_unit='m'))
+            g.bond(f'tire_{c}_rel', f'C_tire_{c}')
+            # suspension: body point -> wheel (extension q_susp), body-frame transformation
+            j0 = f'susp_{c}'
+            g.add(Zero(j0))
+            g.bond('heave', j0)
+            r = (float(x[n]), float(y[n]), 0.0)
+            for jn, a in axes:
+                law = BodyFrameModulus(r, a, theta, phi)
+                g.add(MTF(f'MTF_{c}_{a}', law))
+                g.bond(jn, f'MTF_{c}_{a}')
+                g.bond(f'MTF_{c}_{a}', j0)
+            g.add(TF(f'TF_susp_{c}_b', -1.0))
+            g.bond(f'unsprung_{c}', f'TF_susp_{c}_b')
+            g.bond(f'TF_susp_{c}_b', j0)
+            g.add(One(f'susp_{c}_rel'))
+            g.bond(j0, f'susp_{c}_rel')
+            stop_k = p['stop_stiffness'][i]
+            tq, te = spring_tables[n]
+            law = SpringLaw(p['spring_stiffness'][i], float(self.static_spring[n]), tq, te,
+                            p['bump_stop_gap'][i] if stop_k > 0 else np.inf,
+                            p['rebound_stop_gap'][i] if stop_k > 0 else np.inf, stop_k)
+            g.add(C(f'C_susp_{c}', 1.0 / p['spring_stiffness'][i], law=law,
+                    state_name=f'q_susp_{c}', state_unit='m'))
+            g.bond(f'susp_{c}_rel', f'C_susp_{c}')
+            bump, reb = tables[n]
+            cd = p['damping'][i]
+            if cd > 0 or bump is not None or reb is not None:
+                dl = DamperLaw(cd, bump, reb) if (bump or reb) else LinearLaw(cd)
+                g.add(R(f'R_susp_{c}', cd, law=dl))
+                g.bond(f'susp_{c}_rel', f'R_susp_{c}')
+        self.graph = g
+        self.model = nonlinear_model(g, input_order=[f'zd_{c}' for c in corners],
+                                     integrals=integrals, constants=consts)
+        self.x, self.y = x, y
+        cols = {'heave': np.ones(len(corners)), 'pitch': -x, 'roll': y}
+        self.G = np.column_stack([cols[d] for d in dofs])
+        self.P = np.linalg.pinv(self.G)
+        ix = self.model.index
+        self.i_qt = np.array([ix[f'q_tire_{c}'] for c in corners])
+        self.i_qs = np.array([ix[f'q_susp_{c}'] for c in corners])
+        self.i_theta = ix.get('pitch')
+        self.i_phi = ix.get('roll')
+        self.i_ph = ix['p_heave']
+        self.i_pp = ix.get('p_pitch')
+        self.i_pr = ix.get('p_roll')
+        names = self.model.switching_sites
+        self.tyre_sites = [names.index(f'C_tire_{c}') for c in corners]
+        self.stop_sites = [names.index(f'C_susp_{c}') if f'C_susp_{c}' in names else None
+                           for c in corners]
+
+    def corner_offsets(self, theta, phi):
+        """Vertical displacement of each corner point by the rotation, (k, n_c) (m)."""
+        th = np.zeros(1) if theta is None else np.asarray(theta)
+        ph = np.zeros_like(th) if phi is None else np.asarray(phi)
+        return (-self.x[None, :] * np.sin(th)[:, None]
+                + self.y[None, :] * (np.cos(th) * np.sin(ph))[:, None])
+
+    def body_outputs(self, X, D, Z):
+        """Body-motion columns (k, 9) from states ``X``, derivatives ``D`` and elevations
+        ``Z`` (k, n_c): heave (m, of the CG), pitch/roll (rad, Euler), their rates, the
+        heave acceleration and the body-frame angular accelerations (rad/s^2).
+        """
+        k = X.shape[0]
+        out = np.zeros((k, 9))
+        th = X[:, self.i_theta] if self.i_theta is not None else None
+        ph = X[:, self.i_phi] if self.i_phi is not None else None
+        zc = Z - X[:, self.i_qt] + X[:, self.i_qs]
+        off = self.corner_offsets(th if th is not None else np.zeros(k), ph)
+        out[:, 0] = (zc - off) @ self.P[0]
+        out[:, 3] = X[:, self.i_ph] / self.mass
+        out[:, 6] = D[:, self.i_ph] / self.mass
+        if th is not None:
+            out[:, 1] = th
+            out[:, 4] = D[:, self.i_theta]
+            out[:, 7] = D[:, self.i_pp] / self.inertia[1]
+        if ph is not None:
+            out[:, 2] = ph
+            out[:, 5] = D[:, self.i_phi]
+            out[:, 8] = D[:, self.i_pr] / self.inertia[0]
+        return out
+
+    def initial_state(self, z0):
+        """Rest state on a road at elevations ``z0``: zero deflections, the angles of the
+        rigid-body fit of the corners (Gauss-Newton on ``z_i = z + dz_i(theta, phi)``).
+        """
+        x = np.zeros(self.model.n_states)
+        z0 = np.asarray(z0, dtype=float)
+        if self.i_theta is None:
+            return x
+        q = self.P @ z0
+        th = q[1]
+        ph = q[2] if self.i_phi is not None else 0.0
+        for _ in range(20):
+            off = self.corner_offsets(np.array([th]), np.array([ph]))[0]
+            res = z0 - q[0] - off
+            Jt = -self.x * np.cos(th) - self.y * np.sin(th) * np.sin(ph)
+            cols = [np.ones_like(self.x), Jt]
+            if self.i_phi is not None:
+                cols.append(self.y * np.cos(th) * np.cos(ph))
+            Jm = np.column_stack(cols)
+            step = np.linalg.lstsq(Jm, res, rcond=None)[0]
+            q = q.copy()
+            q[0] += step[0]
+            th += step[1]
+            if self.i_phi is not None:
+                ph += step[2]
+            if np.abs(step).max() < 1e-15:
+                break
+        x[self.i_theta] = th
+        if self.i_phi is not None:
+            x[self.i_phi] = ph
+        return x
+
+
+def _damper_tables(p):
+    v = tuple(p['damper_table_speed'])
+    out = []
+    for c in range(4):
+        axle = 'front' if c < 2 else 'rear'
+        bump = tuple(p[f'damper_{axle}_bump_force'])
+        reb = tuple(p[f'damper_{axle}_rebound_force'])
+        for name, t in ((f'damper_{axle}_bump_force', bump),
+                        (f'damper_{axle}_rebound_force', reb)):
+            if t and len(t) != len(v):
+                raise ParameterError(f'{_N}.{name}', f'{len(v)} forces (one per '
+                                     f'damper_table_speed) or none', list(t))
+        out.append(((v, bump) if bump else None, (v, reb) if reb else None))
+    return out
+
+
+def _spring_tables(p):
+    q = tuple(p['spring_table_deflection'])
+    out = []
+    for c in range(4):
+        axle = 'front' if c < 2 else 'rear'
+        e = tuple(p[f'spring_{axle}_table_force'])
+        if e and len(e) != len(q):
+            raise ParameterError(f'{_N}.spring_{axle}_table_force', f'{len(q)} forces (one '
+                                 f'per spring_table_deflection) or none', list(e))
+        out.append((q, e) if e else (None, None))
+    return out
+
+
+# -- simulation ----------------------------------------------------------------------------
+_ONE = np.array([1.0])
+#: Largest eigenvector condition number for the diagonal scan (else the Schur scan).
+MODAL_MAX_COND = 1e6
+
+
+class _Regime:
+    """The exact step of one regime's affine model, with the remainder linear in the step."""
+
+    def __init__(self, model, regime, dt):
+        A, B, c = model.affine(regime)
+        n, m = A.shape[0], B.shape[1]
+        ms = m + 1
+        Mx = np.zeros((n + ms + 2 * n,) * 2)
+        Mx[:n, :n] = A * dt
+        Mx[:n, n:n + ms] = np.column_stack([B, c]) * dt
+        Mx[:n, n + ms:n + ms + n] = np.eye(n) * dt
+        Mx[n + ms:n + ms + n, n + ms + n:] = np.eye(n)
+        E = scipy.linalg.expm(Mx)
+        self.A, self.B, self.c = A, B, c
+        self.PhiT = np.ascontiguousarray(E[:n, :n].T)
+        self.GsT = np.ascontiguousarray(E[:n, n:n + ms].T)
+        G1 = E[:n, n + ms:n + ms + n]
+        G2 = E[:n, n + ms + n:]
+        self.G0T = np.ascontiguousarray((G1 - G2).T)
+        self.G1T = np.ascontiguousarray(G2.T)
+        # complex Schur form Phi = Z T Z^H: the recurrence x[j] = Phi x[j-1] + d[j] as n
+        # first-order filters run from the last Schur coordinate up (always exists, stable)
+        T, Z = scipy.linalg.schur(E[:n, :n], output='complex')
+        self.T, self.Z, self.Zc = T, Z, np.ascontiguousarray(Z.conj())
+        self.ZT = np.ascontiguousarray(Z.T)
+        self.den = [np.array([1.0, -T[i, i]]) for i in range(n)]
+        # diagonal form when well conditioned: all modes in one scaled prefix sum
+        lam, V = np.linalg.eig(E[:n, :n])
+        self.modal = None
+        rate = np.abs(np.log(lam)).max() if np.all(lam != 0) else np.inf
+        if np.isfinite(np.linalg.cond(V)) and np.linalg.cond(V) < MODAL_MAX_COND and \
+                rate * NonlinearSimulator.MAX_WINDOW < 300.0:
+            W = np.linalg.inv(V)
+            j = np.arange(1, NonlinearSimulator.MAX_WINDOW + 1)[:, None]
+            self.modal = (np.ascontiguousarray(W.T), np.ascontiguousarray(V.T),
+                          lam ** j, lam ** (-j))
+
+    def scan(self, x0, drive):
+        """States ``x[1..L]`` of ``x[j] = Phi x[j-1] + drive[j-1]`` from ``x0``, (L, n)."""
+        L, n = drive.shape
+        if self.modal is not None:
+            WT, VT, pw, ipw = self.modal
+            e = drive @ WT
+            e *= ipw[:L]
+            np.cumsum(e, axis=0, out=e)
+            e += x0 @ WT
+            e *= pw[:L]
+            return (e @ VT).real
+        e = drive @ self.Zc
+        xi0 = x0 @ self.Zc
+        Xi = np.empty((L + 1, n), dtype=complex)
+        Xi[0] = xi0
+        T = self.T
+        for i in range(n - 1, -1, -1):
+            inp = e[:, i]
+            if i < n - 1:
+                inp = inp + Xi[:-1, i + 1:] @ T[i, i + 1:]
+            Xi[1:, i], _ = scipy.signal.lfilter(_ONE, self.den[i], inp,
+                                                zi=[T[i, i] * xi0[i]])
+        return (Xi[1:] @ self.ZT).real
+
+    def affine_rate(self, X, S):
+        return X @ self.A.T + S @ self.B.T + self.c
+
+
+class NonlinearSimulator:
+    """Streaming simulation of a :class:`NonlinearVehicle` driven by road elevations.
+
+    Parameters
+    ----------
+    vehicle : NonlinearVehicle
+    dt : float
+        Sample step [s].
+    rtol : float
+        Waveform-relaxation tolerance: iterate until no state changes by more than
+        ``rtol`` times its largest magnitude in the window (plus ``atol`` = ``rtol`` times
+        the state's static scale).
+    """
+
+    STATE_VERSION = 1
+    MAX_WINDOW = 256
+    EVENT_LOG = 1000
+    MAX_ITER = 12
+
+    def __init__(self, vehicle: NonlinearVehicle, dt: float, rtol: float = 1e-9):
+        self.v = vehicle
+        self.m = vehicle.model
+        self.dt = float(dt)
+        self.rtol = float(rtol)
+        self._regimes = {}
+        self._sw = switch_affine(self.m)
+        self._switch_tables()
+        n = self.m.n_states
+        scale = np.ones(n)
+        for i, u in enumerate(self.m.state_units):
+            scale[i] = {'m': 1e-3, 'rad': 1e-3, 'N s': 1.0, 'kg m^2/s': 1.0}.get(u, 1.0)
+        self._atol = scale * self.rtol
+        units = list(self.m.state_units)
+        kinds = sorted(set(units))
+        group = np.array([kinds.index(u) for u in units])
+        self._unit_order = np.argsort(group, kind='stable')
+        self._unit_starts = np.searchsorted(group[self._unit_order], np.arange(len(kinds)))
+        self._unit_group = group
+        self.x = None          # state at the last sample
+        self.z = None          # elevations at the last sample
+        self.regime = None
+        self.events = 0
+        self.k = -1            # index of the last sample
+        self._r_prev = None    # (regime, remainder at the sample before the last)
+        #: the last EVENT_LOG events: (time s, switching site index, new regime)
+        self.event_log = []
+        self.trace = None      # a list to record (window start, iteration, change / tol)
+
+    # -- regimes -----------------------------------------------------------------------------
+    def _disc(self, regime):
+        d = self._regimes.get(regime)
+        if d is None:
+            d = self._regimes[regime] = _Regime(self.m, regime, self.dt)
+        return d
+
+    def _switch_tables(self):
+        """The switching functions as one affine map ``V = X Ax + S Au + c`` (the contact
+        force before clipping and the stop deflections are exactly affine in the states),
+        and per site: tyre or stop, the stop gaps.
+        """
+        n, m = self.m.n_states, self.m.n_inputs
+        k = len(self._sw)
+        Ax, Au, c = np.zeros((n, k)), np.zeros((m, k)), np.zeros(k)
+        tyre = np.zeros(k, dtype=bool)
+        bump, reb = np.full(k, np.inf), np.full(k, np.inf)
+        for j, (law, qi, flow) in enumerate(self._sw):
+            if isinstance(law, OneSidedLaw):
+                tyre[j] = True
+                Ax[qi, j], c[j] = law.stiffness, law.preload
+                if flow is not None and law.damping != 0.0:
+                    Ax[:, j] += law.damping * flow[0]
+                    Au[:, j] += law.damping * flow[1]
+                    c[j] += law.damping * flow[2]
+            else:
+                Ax[qi, j] = 1.0
+                bump[j], reb[j] = law.bump_gap, law.rebound_gap
+        self._swt = (Ax, Au, c, tyre, bump, reb)
+
+    def switch_values(self, X, S):
+        """Switching functions (k, n_sw): contact force before clipping, stop clearances."""
+        Ax, Au, c = self._swt[:3]
+        return np.atleast_2d(X) @ Ax + np.atleast_2d(S) @ Au + c
+
+    def regimes_of(self, X, S):
+        """Regime codes (k, n_sw) int8 (tyre 1 contact / 0 off; stop 0 free / 1 bump /
+        2 rebound).
+        """
+        V = self.switch_values(X, S)
+        tyre, bump, reb = self._swt[3:]
+        stop = np.where(V < -bump, 1, np.where(V > reb, 2, 0))
+        return np.where(tyre, V > 0.0, stop).astype(np.int8)
+
+    def _distance(self, v, regime):
+        """Signed distance of switching values ``v`` (n_sw,) to the boundary of ``regime``
+        (> 0 inside), per site.
+        """
+        tyre, bump, reb = self._swt[3:]
+        r = np.asarray(regime)
+        with np.errstate(invalid='ignore'):
+            stop = np.where(r == 1, -bump - v, np.where(r == 2, v - reb,
+                                                        np.minimum(v + bump, reb - v)))
+        return np.where(tyre, np.where(r == 1, v, -v), stop)
+
+    # -- state -------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        return {'version': self.STATE_VERSION, 'dt': self.dt,
+                'x': None if self.x is None else self.x.tolist(),
+                'z': None if self.z is None else self.z.tolist(),
+                'regime': None if self.regime is None else [int(r) for r in self.regime],
+                'events': int(self.events), 'k': int(self.k),
+                'r_prev': None if self._r_prev is None else
+                [list(self._r_prev[0]), self._r_prev[1].tolist()],
+                'event_log': [list(e) for e in self.event_log]}
+
+    def set_state(self, state: dict) -> None:
+        if not isinstance(state, dict) or state.get('version') != self.STATE_VERSION:
+            raise StateError('nonlinear simulator state version '
+                             f'{state.get("version") if isinstance(state, dict) else None!r}, '
+                             f'expected {self.STATE_VERSION}')
+        if not np.isclose(state['dt'], self.dt, rtol=1e-12, atol=0):
+            raise StateError(f'nonlinear simulator state has dt={state["dt"]} s, expected '
+                             f'{self.dt} s')
+        if state['x'] is None:
+            self.x = self.z = self.regime = self._r_prev = None
+            self.k = -1
+            return
+        x = np.asarray(state['x'], dtype=float)
+        z = np.asarray(state['z'], dtype=float)
+        if x.shape != (self.m.n_states,) or z.shape != (len(self.v.corners),):
+            raise StateError(f'nonlinear simulator state shapes {x.shape}, {z.shape}')
+        self.x, self.z = x, z
+        self.regime = tuple(int(r) for r in state['regime'])
+        self.events = int(state['events'])
+        self.k = int(state['k'])
+        self.event_log = [(float(t), int(j), int(r)) for t, j, r in state['event_log']]
+        rp = state['r_prev']
+        self._r_prev = None if rp is None else (tuple(int(v) for v in rp[0]),
+                                                np.asarray(rp[1], dtype=float))
+
+    # -- stepping ----------------------------------------------------------------------------
+    def _remainder(self, X, S, d):
+        D = self.m.derivatives(X, S)
+        return D - d.affine_rate(X, S), D
+
+    def step_block(self, Z):
+        """Advance over elevation samples ``Z`` (k, n_c) [m]; returns ``(X, D, R)``: states,
+        derivatives ``x'`` (with the backward slope) and regimes at those samples.
+        """
+        Z = np.asarray(Z, dtype=float)
+        k = Z.shape[0]
+        n = self.m.n_states
+        X = np.empty((k, n))
+        D = np.empty((k, n))
+        RG = np.empty((k, len(self._sw)), dtype=np.int8)
+        if k == 0:
+            return X, D, RG
+        start = 0
+        if self.x is None:
+            x0 = self.v.initial_state(Z[0])
+            s0 = np.zeros((1, Z.shape[1]))
+            self.regime = tuple(int(r) for r in self.regimes_of(x0[None], s0)[0])
+            X[0] = x0
+            D[0] = self.m.derivatives(x0[None], s0)[0]
+            RG[0] = self.regime
+            self.x, self.z = x0, Z[0].copy()
+            self.k = 0
+            start = 1
+        S = np.empty((k, Z.shape[1]))
+        S[0] = (Z[0] - self.z) / self.dt
+        S[1:] = np.diff(Z, axis=0) / self.dt
+        i = start
+        k_first = self.k + 1 - start         # sample index of row 0
+        self._k0 = k_first
+        while i < k:
+            i = self._window(Z, S, X, D, RG, i, min(k, i + self.MAX_WINDOW))
+        self.z = Z[-1].copy()
+        self.k = k_first + k - 1
+        return X, D, RG
+
+    def _window(self, Z, S, X, D, RG, i0, i1):
+        """Samples ``i0 .. i1-1`` (step ``j``: from sample ``j-1`` to ``j``) by waveform
+        relaxation in the current regime; stops before the first regime change, handles that
+        step's event, returns the next sample index.
+        """
+        d = self._disc(self.regime)
+        x0 = self.x
+        L = i1 - i0
+        Sw = S[i0:i1]
+        s_one = np.hstack([Sw, np.ones((L, 1))])
+        base = s_one @ d.GsT
+        r0, _ = self._remainder(x0[None], Sw[:1], d)
+        # first guess: the remainder extrapolated along its last step (same regime)
+        if self._r_prev is not None and self._r_prev[0] == self.regime:
+            slope = r0[0] - self._r_prev[1]
+            Rs = r0 + np.arange(1, L + 1)[:, None] * slope
+        else:
+            Rs = np.repeat(r0, L, axis=0)       # remainder at the end of each step
+        Xw = None
+        good = L
+        last = 0.0
+        for it in range(self.MAX_ITER):
+            Rstart = np.vstack([r0, Rs[:-1]])
+            drive = base + Rstart @ d.G0T + Rs @ d.G1T
+            Xn = d.scan(x0, drive)
+            reg = self.regimes_of(Xn, Sw)
+            change = np.flatnonzero((reg != np.array(self.regime, dtype=np.int8)).any(axis=1))
+            good = int(change[0]) if change.size else L
+            Rn, Dn = self._remainder(Xn, Sw, d)
+            if Xw is not None:
+                g = max(good, 1)
+                # per state: rtol times the largest magnitude of the states of its unit
+                mag = np.abs(Xn[:g]).max(axis=0)
+                tol = self.rtol * np.maximum.reduceat(mag[self._unit_order],
+                                                      self._unit_starts)[self._unit_group] \
+                    + self._atol
+                ratio = (np.abs(Xn[:g] - Xw[:g]) / tol).max(axis=0)
+                change = float(ratio.max())
+                if self.trace is not None:
+                    self.trace.append((i0, it, change,
+                                       self.m.state_names[int(ratio.argmax())]))
+                # the iteration converges geometrically: the distance left to the fixed
+                # point is about change * rho / (1 - rho), rho = this change / the last
+                rho = change / last if last else 1.0
+                if change <= 1.0 or (rho < 0.5 and change * rho / (1.0 - rho) <= 0.1):
+                    break
+                last = change
+            Xw, Rs = Xn, Rn
+        else:
+            if L > 8:
+                return self._window(Z, S, X, D, RG, i0, i0 + L // 2)
+            raise ModelError('nonlinear vehicle: the step iteration did not converge '
+                             f'(sample {i0}); the time step is too long for the model')
+        if good:
+            X[i0:i0 + good] = Xn[:good]
+            D[i0:i0 + good] = Dn[:good]
+            RG[i0:i0 + good] = self.regime
+            self.x = Xn[good - 1].copy()
+            self._r_prev = (self.regime, (r0[0] if good == 1 else Rn[good - 2]).copy())
+        if good == L:
+            return i1
+        j = i0 + good                 # the step into sample j holds the event
+        r_start = r0[0] if good == 0 else Rn[good - 1]
+        x = self._event_step(self.x, S[j], r_start, self._k0 + j - 1)
+        # the smooth remainder is continuous across a regime change (the switched laws are
+        # exact in both regime models): its last step still extrapolates
+        self._r_prev = (self.regime, np.array(r_start, dtype=float))
+        D[j] = self.m.derivatives(x[None], S[j:j + 1])[0]
+        X[j] = x
+        RG[j] = self.regime
+        self.x = x
+        return j + 1
+
+    def _event_step(self, x, s, g, k_start):
+        """One step with regime changes inside: RK4 on each regime's affine ODE, the
+        remainder ``g`` held, each change located by secant on its switching function.
+        """
+        t, h = 0.0, self.dt
+        regime = list(self.regime)
+        s2 = s[None]
+        for _ in range(16):
+            d = self._disc(tuple(regime))
+            const = d.B @ s + d.c + g
+            rate = (lambda y, A=d.A, const=const: A @ y + const)
+            n_sub = 4
+            dt_sub = (h - t) / n_sub
+            crossed = None
+            y = x
+            for _ in range(n_sub):
+                y_new = _rk4(rate, y, dt_sub)
+                v_new = self.switch_values(y_new[None], s2)[0]
+                dist = self._distance(v_new, regime)
+                if (dist < 0).any():
+                    crossed = (y, dt_sub)
+                    break
+                y = y_new
+                t += dt_sub
+            if crossed is None:
+                x = y
+                break
+            y0, span = crossed
+            lo, hi = 0.0, span
+            v0 = self.switch_values(y0[None], s2)[0]
+            d_lo = self._distance(v0, regime)
+            d_hi = dist
+            for _ in range(60):
+                jj = int(np.argmin(d_hi))
+                a, b = d_lo[jj], d_hi[jj]
+                tau = lo + (hi - lo) * a / (a - b) if a > b else 0.5 * (lo + hi)
+                tau = min(max(tau, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
+                ym = _rk4(rate, y0, tau)
+                vm = self.switch_values(ym[None], s2)[0]
+                dm = self._distance(vm, regime)
+                if (dm < 0).any():
+                    hi, d_hi = tau, dm
+                else:
+                    lo, d_lo = tau, dm
+                if hi - lo < 1e-12 * self.dt:
+                    break
+            x = _rk4(rate, y0, hi)
+            t += hi
+            new = [int(r) for r in self.regimes_of(x[None], s2)[0]]
+            for j in range(len(new)):
+                if new[j] != regime[j]:
+                    self.event_log.append(((k_start + t / self.dt) * self.dt, j, new[j]))
+            del self.event_log[:-self.EVENT_LOG]
+            regime = new
+            self.events += 1
+            if t >= h * (1 - 1e-12):
+                break
+        self.regime = tuple(regime)
+        return x
+
+
+def _rk4(rate, y, h):
+    k1 = rate(y)
+    k2 = rate(y + 0.5 * h * k1)
+    k3 = rate(y + 0.5 * h * k2)
+    k4 = rate(y + h * k3)
+    return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
