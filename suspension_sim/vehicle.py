@@ -443,8 +443,9 @@ def build_full_car_with_component(vehicle_params: Dict, component_mass: float,
         g.add(I(f'I_component_{ax}', m, state_name=f'p_component_{ax}', state_unit='N s'))
         g.bond(j, f'I_component_{ax}')
         comp[ax] = j
-    g.add(IField('J_component', J, state_names=('p_component_wx', 'p_component_wy',
-                                                 'p_component_wz'), state_unit='kg m^2/s'))
+    g.add(IField('J_component', J,
+                 state_names=('p_component_wx', 'p_component_wy', 'p_component_wz'),
+                 state_unit='kg m^2/s'))
     for ax in 'xyz':
         j = f'component_w{ax}'
         g.add(One(j, unit_f='rad/s'))

@@ -29,7 +29,7 @@ __all__ = ['LinearLaw', 'LinearFieldLaw', 'Element', 'Se', 'Sf', 'MSe', 'MSf', '
 
 @dataclass(frozen=True)
 class LinearLaw:
-    """``output = gain * input`` of a one-port (``C``: e = q / C, ``I``: f = p / I, ``R``: e = R f).
+    """``output = gain * input`` of a one-port (``C``: e = q / C, ``I``: f = p / I, ``R``: e = R f)
 
     ``gain`` is the *output per input* coefficient the generator uses (``1/C``, ``1/I``, ``R``).
     """
@@ -127,7 +127,7 @@ class C(_Storage):
     kind = 'C'
 
 
-class I(_Storage):
+class I(_Storage):  # noqa: E742 - the bond-graph element's standard name (Karnopp et al.)
     """Inertance ``I`` (mass kg or inertia kg m^2); state ``p`` (N s), ``f = p / I``."""
 
     kind = 'I'

@@ -45,7 +45,6 @@ import sys
 
 from typing import Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -54,7 +53,7 @@ from std_msgs.msg import Float64MultiArray
 from msg_tools.blocks import from_block, sample_index, to_block
 from msg_tools.decimate import ViewerDecimator
 from msg_tools.errors import SuspensionFatigueError
-from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS, LOG_THROTTLE,
+from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS,
                                     PIPELINE_QOS, VIEWER_QOS, StreamHealth,
                                     StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
@@ -170,7 +169,10 @@ class VehicleSimNode(StreamNodeMixin, Node):
 
 
 def main(args=None):
-    """Run the ``vehicle_sim`` node (``ros2 run suspension_fatigue vehicle_sim``); returns the exit code."""
+    """Run the ``vehicle_sim`` node (``ros2 run suspension_fatigue vehicle_sim``).
+
+    Returns the exit code.
+    """
     from msg_tools.nodes.main import run_node
     return run_node(VehicleSimNode, 'vehicle_sim', args)
 
