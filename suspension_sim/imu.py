@@ -22,7 +22,12 @@ derivation and the limits; in short:
    than ``gap_factor`` nominal steps is a gap: bridged, counted and reported.
 3. **Angular acceleration** ``alpha`` by the central difference of the filtered rate,
    ``(omega[n+1] - omega[n-1]) / (2 dt)`` (relative error ``(2 pi f dt)^2 / 6``: 0.1 % at
-   12 Hz for dt = 1 ms).
+   12 Hz for dt = 1 ms); the yaw rate first gets its own, narrower band
+   (``yaw_rate_cutoff_hz``, 5 Hz, stop band from 15 Hz; Kaiser, 60 dB, on the output grid):
+   a differentiator with a matched low-pass. ``alpha_z`` times a horizontal lever arm is
+   horizontal acceleration at the component, and the body's yaw lies below ~2 Hz, while
+   the differentiated noise of the yaw gyro would load the horizontal mount modes. Every
+   channel is delayed by the half length of that FIR (latency, not a time shift).
 4. **Rigid-body kinematics** from the IMU to the reference point ``r_P`` (the component CG):
    ``f_P = f_I + alpha x d + omega x (omega x d)``, ``d = r_P - imu_position``.
 5. **Gravity and bias.** The specific force of gravity at rest ``g_ref`` in body axes is
@@ -106,7 +111,14 @@ IMU_MOTION_SCHEMA = ParamSchema(NODE, (
           'm/s^2', min=0.0, max=100.0),
     Param('rate_cutoff_hz', 50.0, 'pass-band edge of the angular rate (and so of alpha, its '
           'derivative: the differentiator amplifies gyro noise with frequency); the stop band '
-          'starts at twice it', 'Hz', min=1.0, max=1e5),
+          "starts at twice it. 50 Hz: the body's roll and pitch acceleration has content up to "
+          '~30 Hz that the mount modes respond to (docs/imu.md)', 'Hz', min=1.0, max=1e5),
+    Param('yaw_rate_cutoff_hz', 5.0, 'pass-band edge of the yaw rate and yaw acceleration '
+          '(a low-pass differentiator after the rate filter, stop band from 3 times it). 5 Hz: '
+          "the body's yaw (steering, tyre side forces) lies below ~2 Hz, while alpha_z times a "
+          'horizontal lever arm is horizontal acceleration at the component, where the '
+          'differentiated yaw-gyro noise would load the horizontal mount modes; 0 = no extra '
+          'band (the yaw as roll and pitch)', 'Hz', min=0.0, max=1e5),
     Param('heave_cutoff_hz', 0.1, 'corner of the high-pass integration of heave_acc into '
           'heave_rate and heave (not used by the mount stage)', 'Hz', min=0.0, max=100.0,
           min_exclusive=True),
@@ -298,7 +310,7 @@ class ImuMotionStage:
         Output step [s].
     """
 
-    STATE_VERSION = 1
+    STATE_VERSION = 2
     output_channels = BODY_MOTION_CHANNELS
 
     def __init__(self, params, component_cg=None):
@@ -340,9 +352,9 @@ class ImuMotionStage:
         self._fir_buf = np.zeros((0, 9))                  # grid values from index _fir_start
         self._fir_start = 0
         self._out_next = 0                                # next output index of the FIR
-        self._post_prev: Optional[np.ndarray] = None      # output row n-1 (9)
-        self._post_pend: Optional[np.ndarray] = None      # output row n (9), awaiting n+1
-        self._post_n = 0                                  # index of the pending row
+        self._post_buf: Optional[np.ndarray] = None       # FIR output rows n - M .. (9)
+        self._post_n = 0                                  # index of the next alpha row
+        self.post_delay = 0
         self._init_rows: List[np.ndarray] = []           # rows of the bias window
         self._bias: Optional[np.ndarray] = None
         self.rest_rms: Optional[float] = None
@@ -369,8 +381,8 @@ class ImuMotionStage:
             'hist': arr(self._hist), 'last_g': arr(self._last_g),
             'grid_next': self._grid_next, 'fir_buf': self._fir_buf.tolist(),
             'fir_start': self._fir_start, 'out_next': self._out_next,
-            'post_prev': arr(self._post_prev), 'post_pend': arr(self._post_pend),
-            'post_n': self._post_n, 'init_rows': [r.tolist() for r in self._init_rows],
+            'post_buf': arr(self._post_buf), 'post_n': self._post_n,
+            'init_rows': [r.tolist() for r in self._init_rows],
             'bias': arr(self._bias), 'rest_rms': self.rest_rms, 'hp_zi': self._hp_zi.tolist(),
             'rows': [r.tolist() for r in self._rows], 'block_start': self._block_start,
             'counts': [self.samples_in, self.dropped_nonfinite, self.dropped_out_of_order,
@@ -398,7 +410,9 @@ class ImuMotionStage:
         self._grid_next = int(state['grid_next'])
         self._fir_buf = np.array(state['fir_buf'], dtype=float).reshape(-1, 9)
         self._fir_start, self._out_next = int(state['fir_start']), int(state['out_next'])
-        self._post_prev, self._post_pend = arr(state['post_prev']), arr(state['post_pend'])
+        self._post_buf = arr(state['post_buf'])
+        if self._post_buf is not None:
+            self._post_buf = self._post_buf.reshape(-1, 9)
         self._post_n = int(state['post_n'])
         self._init_rows = [np.array(r, dtype=float) for r in state['init_rows']]
         self._bias, self.rest_rms = arr(state['bias']), state['rest_rms']
@@ -538,8 +552,39 @@ class ImuMotionStage:
                                           fs=fs)
         self.rate_passband_hz = wp
         self.delay = (numtaps - 1) // 2
+        self._design_alpha(wp)
         self.passband_hz, self.stopband_hz = fp, fstop
         self.nominal_step = 1.0 / self.rate
+
+    def _design_alpha(self, wp: float) -> None:
+        """The output-rate FIR (2 M + 1 taps per axis) that gives omega and alpha from the
+        rate-filtered omega: roll and pitch as they are and their central difference; yaw
+        low-passed (Kaiser, pass band to ``yaw_rate_cutoff_hz``, stop band from 3 times it)
+        and the central difference of that (a differentiator with a matched low-pass). Every
+        channel is delayed by ``M`` output steps to stay aligned.
+        """
+        f_out = 1.0 / self.dt
+        yc = self.params['yaw_rate_cutoff_hz']
+        if yc and yc < wp:
+            ystop = min(3.0 * yc, f_out / 2)
+            nt, beta = scipy.signal.kaiserord(FIR_ATTENUATION_DB, (ystop - yc) / (f_out / 2))
+            nt |= 1
+            lp = scipy.signal.firwin(nt, (yc + ystop) / 2, window=('kaiser', beta), fs=f_out)
+            self.yaw_passband_hz, self.yaw_stopband_hz = float(yc), float(ystop)
+        else:
+            lp = np.ones(1)
+            self.yaw_passband_hz = self.yaw_stopband_hz = None
+        K = lp.size + 2
+        M = (K - 1) // 2
+        c = 1.0 / (2.0 * self.dt)
+        smooth, diff = np.zeros((3, K)), np.zeros((3, K))
+        smooth[0:2, M] = 1.0                              # out[n] = sum_k h[k] x[n + M - k]
+        diff[0:2, M - 1], diff[0:2, M + 1] = c, -c        # (x[n+1] - x[n-1]) / (2 dt)
+        smooth[2, 1:K - 1] = lp
+        diff[2] = c * np.convolve(lp, [1.0, 0.0, -1.0])
+        # reversed for the sliding windows (x[n - M] .. x[n + M])
+        self._alpha_smooth, self._alpha_diff = smooth[:, ::-1].copy(), diff[:, ::-1].copy()
+        self.post_delay = M
 
     # ------------------------------------------------------------------ processing
     def _advance(self, rows: np.ndarray) -> List[Block]:
@@ -602,21 +647,26 @@ class ImuMotionStage:
         return self._post(y)
 
     def _post(self, y: np.ndarray) -> List[Block]:
-        """Central-difference alpha, kinematics, bias, channels, blocks (rows of y in order)."""
+        """Alpha (and the yaw band), kinematics, bias, channels, blocks (rows of y in order)."""
         if y.shape[0] == 0:
             return []
-        if self._post_pend is None:                      # the first output rows
-            head = np.vstack([y[:1], y])                 # omega[-1] := omega[0]
+        M = self.post_delay
+        if self._post_buf is None:                       # the first output rows
+            buf = np.vstack([np.tile(y[:1], (M, 1)), y])  # omega[n < 0] := omega[0]
         else:
-            head = np.vstack([self._post_prev[None], self._post_pend[None], y])
-        # head[i] is output n = _post_n - 1 + i; each row with a successor is finished
-        self._post_prev, self._post_pend = head[-2].copy(), head[-1].copy()
-        if head.shape[0] < 3:
+            buf = np.vstack([self._post_buf, y])
+        # buf[i] is output n = _post_n - M + i; row n is finished once row n + M has arrived
+        done = buf.shape[0] - 2 * M
+        if done <= 0:
+            self._post_buf = buf
             return []
-        cur = head[1:-1]
-        alpha = (head[2:, 3:6] - head[:-2, 3:6]) / (2 * self.dt)
+        win = np.lib.stride_tricks.sliding_window_view(buf[:, 3:6], 2 * M + 1, axis=0)
+        cur = buf[M:M + done].copy()
+        cur[:, 3:6] = np.einsum('ick,ck->ic', win, self._alpha_smooth)
+        alpha = np.einsum('ick,ck->ic', win, self._alpha_diff)
+        self._post_buf = buf[done:].copy()
         n0 = self._post_n
-        self._post_n += cur.shape[0]
+        self._post_n += done
         return self._channels(n0, cur, alpha)
 
     def _channels(self, n0: int, cur: np.ndarray, alpha: np.ndarray) -> List[Block]:
@@ -689,11 +739,12 @@ class ImuMotionStage:
     @property
     def latency(self) -> float:
         """Time [s] from an IMU sample to the output sample at its time, without blocking: the
-        FIR's group delay, one output step (central difference) and two IMU steps (the cubic
-        interpolation's next sample).
+        FIR's group delay, the alpha FIR's ``M`` output steps (1 for the central difference
+        alone; half the yaw low-pass otherwise) and two IMU steps (the cubic interpolation's
+        next sample).
         """
         return 0.0 if self.rate is None else \
-            self.delay * self.h + self.dt + 2 * self.nominal_step
+            self.delay * self.h + self.post_delay * self.dt + 2 * self.nominal_step
 
     def report(self) -> dict:
         """What the stage saw and how it resampled (JSON-serialisable)."""
@@ -708,6 +759,9 @@ class ImuMotionStage:
             'fir_taps': int(self.taps.size) or None,
             'passband_hz': getattr(self, 'passband_hz', None),
             'rate_passband_hz': getattr(self, 'rate_passband_hz', None),
+            'yaw_passband_hz': getattr(self, 'yaw_passband_hz', None),
+            'yaw_stopband_hz': getattr(self, 'yaw_stopband_hz', None),
+            'alpha_taps': 2 * self.post_delay + 1 if self.post_delay else None,
             'stopband_hz': getattr(self, 'stopband_hz', None),
             'latency_s': self.latency, 'gaps': self.gaps, 'gap_time_s': self.gap_time,
             'longest_gap_s': self.longest_gap, 'gap_list_s': list(self.gap_list),

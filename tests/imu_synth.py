@@ -18,9 +18,11 @@ import numpy as np
 
 G = 9.80665
 
-#: A high-end MEMS IMU (docs/imu.md, "Accuracy"): noise densities and constant biases.
+#: An industrial MEMS IMU (docs/imu.md, "Accuracy"): noise densities and constant biases
+#: (the gyro of the VectorNav VN-100 class, 0.0035 deg/s/sqrt(Hz); a 60 ug/sqrt(Hz)
+#: accelerometer: the accelerometer's noise is a floor of the horizontal forces, see there).
 ACCEL_NOISE_DENSITY = 60e-6 * G                    # m/s^2/sqrt(Hz) (60 ug/sqrt(Hz))
-GYRO_NOISE_DENSITY = math.radians(0.0015)          # rad/s/sqrt(Hz) (0.0015 deg/s/sqrt(Hz))
+GYRO_NOISE_DENSITY = math.radians(0.0035)          # rad/s/sqrt(Hz) (0.0035 deg/s/sqrt(Hz))
 ACCEL_BIAS = (0.05, -0.04, 0.08)                   # m/s^2 (5 to 8 mg)
 GYRO_BIAS = (0.002, -0.003, 0.001)                 # rad/s (0.06 to 0.17 deg/s)
 

@@ -1,8 +1,9 @@
 """IMU to the component (suspension_sim.imu, replay --imu-topic / --imu-csv): frames against
 scipy's rotations, gravity and bias at rest and on a slope (closed form), the kinematics and
-the filters against a closed-form rigid-body motion, rates 100 Hz to 4 kHz (aliases), gaps,
-bad samples, any block split; and the acceptance: a synthetic IMU of a simulated run through
-bags written by rosbags (MCAP, SQLite3, ROS 1) and a CSV gives the run's mount forces and S_eq.
+the filters against a closed-form rigid-body motion, rates 100 Hz to 4 kHz (aliases), the yaw
+band (a closed-form yaw), gaps, bad samples, any block split; and the acceptance: a synthetic
+IMU of a simulated run (a 0.0035 deg/s/sqrt(Hz) gyro, VN-100 class) through bags written by
+rosbags (MCAP, SQLite3, ROS 1) and a CSV gives the run's mount forces and S_eq.
 """
 from __future__ import annotations
 
@@ -149,6 +150,55 @@ def test_kinematics_and_resampling_closed_form(rate):
     assert st.report()['gaps'] == 0
 
 
+def _yaw(rate, f0, T=4.0, amp=0.05, r_imu=(0.8, -0.3, 0.4), jitter=0.2, seed=2):
+    """A level body yawing harmonically about its CG (exact kinematics, after a 1.5 s rest):
+    IMU samples at ``r_imu`` (tangential and centripetal acceleration) and the yaw
+    acceleration ``psi''`` [rad/s^2].
+    """
+    rng = np.random.default_rng(seed)
+    n = int(T * rate)
+    t = np.arange(n) / rate + rng.uniform(-jitter, jitter, n) / rate
+    t[0] = 0.0
+    s = np.clip(t - 1.5, 0.0, None)
+    wn = 2 * math.pi * f0
+    e = np.exp(-(s / 0.3) ** 2)
+    ramp, dramp = 1 - e, (2 * s / 0.09) * e
+    ddramp = (2 / 0.09 - 4 * s ** 2 / 0.09 ** 2) * e * (s > 0)
+    psid = amp * (dramp * np.sin(wn * s) + ramp * wn * np.cos(wn * s))
+    psidd = amp * (ddramp * np.sin(wn * s) + 2 * dramp * wn * np.cos(wn * s)
+                   - ramp * wn ** 2 * np.sin(wn * s))
+    r = np.asarray(r_imu)
+    w = np.column_stack([0 * t, 0 * t, psid])
+    al = np.column_stack([0 * t, 0 * t, psidd])
+    f = np.array([0.0, 0.0, G]) + np.cross(al, r) + np.cross(w, np.cross(w, r))
+    return t, f, w, psidd
+
+
+def test_yaw_band_keeps_slow_yaw_and_removes_fast_yaw():
+    """The yaw acceleration's own band (yaw_rate_cutoff_hz, 5 Hz; stop band from 15 Hz): a
+    1.5 Hz yaw about the CG seen by an IMU 0.94 m away is carried to the CG (the tangential
+    and centripetal acceleration removed: pitch and roll there within 1 % of the IMU's
+    horizontal specific force over g); a 20 Hz yaw vibration at the IMU carried 0.5 m away
+    is attenuated to below 1e-3 (60 dB) of alpha_z |d| / g.
+    """
+    t, f, w, _ = _yaw(400.0, 1.5)
+    st = _stage(imu_position=[0.8, -0.3, 0.4], reference_point=[0.0, 0.0, 0.0])
+    out = _run(st, t, f, w, chunk=97)
+    rep = st.report()
+    assert rep['yaw_passband_hz'] == 5.0 and rep['yaw_stopband_hz'] == 15.0
+    moving = out.t > 1.5
+    seen = np.sqrt((f[t > 1.5, :2] ** 2).sum(axis=1).mean()) / G
+    resid = np.sqrt((out.column('pitch')[moving] ** 2 + out.column('roll')[moving] ** 2).mean())
+    assert resid < 0.01 * seen, (resid, seen)
+    t, f, w, psidd = _yaw(400.0, 20.0, amp=1e-3, r_imu=(0.0, 0.0, 0.0))
+    out = _run(_stage(reference_point=[0.5, 0.0, 0.0]), t, f, w)
+    roll = np.abs(out.column('roll')[out.t > 2.0]).max()
+    assert roll < 1e-3 * 0.5 * np.abs(psidd).max() / G, roll
+    # without the band (0: the rate's 50 Hz band) the 20 Hz yaw passes
+    out = _run(_stage(reference_point=[0.5, 0.0, 0.0], yaw_rate_cutoff_hz=0.0), t, f, w)
+    assert np.abs(out.column('roll')[out.t > 2.0]).max() > 0.9 * 0.5 * np.abs(psidd).max() / G
+
+
 def test_aliases_of_a_fast_imu_are_filtered():
     """A 4 kHz IMU with a 700 Hz vibration (above the 500 Hz output Nyquist): attenuated by the
     anti-alias FIR to below 1e-3 (60 dB); a 50 Hz one passes within 0.2 %.
@@ -255,12 +305,13 @@ def acceptance(tmp_path_factory):
             'n_imu': len(t)}
 
 
-def _forces_error(result, ref):
+def _forces_error(result, ref, latency):
     F = Block.concatenate(result.blocks['mount_forces'])
     R = Block.concatenate(ref.blocks['mount_forces'])
     np.testing.assert_allclose(F.t, R.t[:F.n], rtol=0, atol=1e-9)
     A, B = F.values, R.values[:F.n]
-    assert F.n > R.n - 100                   # the tail: FIR latency and 2 IMU steps only
+    # the tail not produced: the stage's latency (FIRs, alpha, 2 IMU steps) only
+    assert R.n - F.n <= math.ceil(latency / DT) + 3, (R.n - F.n, latency)
     return np.sqrt(((A - B) ** 2).mean(axis=0)) / np.sqrt((B ** 2).mean(axis=0))
 
 
@@ -270,7 +321,7 @@ def test_synthetic_imu_gives_the_simulated_forces_and_s_eq(acceptance, kind):
     from suspension_fatigue.replay import replay_imu
     result, report = replay_imu(acceptance['params'], keep=('mount_forces',),
                                 **acceptance['sources'][kind])
-    err = _forces_error(result, acceptance['ref'])
+    err = _forces_error(result, acceptance['ref'], report['latency_s'])
     s_ref = acceptance['ref'].summary['equivalent_amplitude_mpa']
     s_imu = result.summary['equivalent_amplitude_mpa']
     print(f'{kind}: rms error per channel max {err.max():.4f} {np.round(err[:3], 4)}, '

@@ -32,8 +32,8 @@ Parameters
 imu_topic, imu_position [m], imu_orientation [rad], use_orientation, gravity [m/s^2],
 reference_point [m] (empty: the component CG of the ``mount_force`` section of
 ``mount_params_file``, else the body CG), bias_init_time, bias_time_constant [s],
-rest_threshold [m/s^2], rate_cutoff_hz, heave_cutoff_hz, imu_rate_hz [Hz], gap_factor, dt [s],
-block_size, imu_reliability, imu_queue_depth, flush_after [s].
+rest_threshold [m/s^2], rate_cutoff_hz, yaw_rate_cutoff_hz, heave_cutoff_hz, imu_rate_hz [Hz],
+gap_factor, dt [s], block_size, imu_reliability, imu_queue_depth, flush_after [s].
 """
 from __future__ import annotations
 
