@@ -127,6 +127,7 @@ class SceneMarkersNode(Node):
             f'{NODE_NAME}: {len(self.markers)} markers on {self._pub.topic_name} (latched), '
             f'frame {self.params["frame_id"]}'
             f'{", life map of " + self.params["study_file"] if study is not None else ""}')
+        self.get_logger().info(f'{NODE_NAME} ready')
 
 
 def main(args=None):
