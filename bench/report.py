@@ -145,6 +145,28 @@ BENCHES: Tuple[Bench, ...] = (
         Figure('read_share_of_replay', 'share of the replay spent reading', ''),
         Figure('same_blocks', 'same blocks as `rosbags`', ''),
     ), needs_bag=True),
+    Bench('spectral', 'issue 16: the spectral path against the time domain on the same 4 '
+          'configurations of 600 s (one process, one BLAS thread), and a 10 000-configuration '
+          'spectral study (25 x 20 grid x 5 speeds x 4 road classes) in one call on 2 '
+          'processes', (
+              Figure('ratio_time_over_spectral', 'time-domain / spectral cost per '
+                     'configuration', 'x',
+                     'the time-domain study evaluator, same configurations', 1000.0),
+              Figure('spectral_s_per_configuration', 'spectral cost per configuration', ' s'),
+              Figure('time_s_per_configuration', 'time-domain cost per configuration', ' s'),
+              Figure('study_configurations', 'configurations of the study', ''),
+              Figure('study_wall_s', 'study wall time (one call, plan + run + aggregate)',
+                     ' s'),
+              Figure('study_configurations_per_minute', 'study throughput (configurations '
+                     'per wall minute)', '', '', 10000.0),
+          )),
+    Bench('nonlinear', 'issue 17: the nonlinear full car at 1 kHz, 60 s of class D at 60 km/h',
+          (Figure('real_time_factor', 'nonlinear vehicle stage, 1000-sample blocks', 'x',
+                  _REAL_TIME, 20.0),
+           Figure('ratio_vs_lsoda', 'same equations, same accuracy', 'x',
+                  '`scipy.integrate.solve_ivp` LSODA', 3.0),
+           Figure('ours_error', 'error against a tight reference', ''),
+           )),
 )
 _REGISTERED = {b.name: b for b in BENCHES}
 

@@ -84,6 +84,7 @@ def main(argv=None) -> dict:
                        'study_plan_s': t_plan, 'study_run_s': t_run,
                        'study_aggregate_s': t_agg, 'study_wall_s': t_plan + t_run + t_agg,
                        'study_s_per_configuration': (t_plan + t_run + t_agg) / n,
+                       'study_configurations_per_minute': 60.0 * n / (t_plan + t_run + t_agg),
                        'study_table_rows': len(table)})
         print(f'spectral study of {n} configurations ({nx} x {ny} grid x {len(speeds)} speeds '
               f'x {len(classes)} road classes, {args.duration:g} s each) in one call on '

@@ -79,7 +79,8 @@ __all__ = ['StreamingWelch', 'spectral_moments', 'dirlik_damage', 'narrow_band_d
            'dirlik_pdf', 'goodman_factor', 'spectral_applicability', 'dirlik_applicability',
            'spectral_cross_check', 'NEGLIGIBLE_RMS_PA', 'NEGLIGIBLE_RMS_FRACTION',
            'SPECTRAL_METHODS', 'spectral_damage', 'spectral_damages', 'expected_max_amplitude',
-           'cycle_rate']
+           'cycle_rate', 'spectral_damage_vector', 'spectral_damage_vectors',
+           'closed_form_applies']
 
 #: A stress of rms at most this [Pa] is constant for the spectral cross-check.
 NEGLIGIBLE_RMS_PA = 1e-3
@@ -488,6 +489,131 @@ def _damage_rate(method: str, m: dict, sn: SNCurve, mean: float) -> float:
     if g is not None and math.isinf(g):
         return math.inf
     return _pdf_damage_rate(method, sd, est, sn, mean)
+
+
+def closed_form_applies(sn: SNCurve) -> bool:
+    """True when :func:`spectral_damage_vector` evaluates ``sn`` in closed form: a pure
+    Basquin curve (``sn_extension: none``) with an amplitude-free mean-stress rule (not SWT).
+    """
+    return sn.extension == 'none' and sn.mean_stress != 'swt'
+
+
+def spectral_damage_vector(M: Dict[int, np.ndarray], duration_s: float, sn: SNCurve, mean,
+                           method: str = 'dirlik') -> np.ndarray:
+    """:func:`spectral_damage` of many PSDs at once, from their moments (closed forms only).
+
+    The same formulas as FLife 2.3's ``get_life`` (``Narrowband.damage_intesity_NB``,
+    ``Dirlik``, ``TovoBenasciutti`` method 2, ``ZhaoBaker`` method 1) written on arrays of
+    moments, with the same units (MPa, FLife's angular moments) and the same checks as
+    :func:`spectral_damage` (0 for a constant stress, ``nan`` for undefined Dirlik
+    parameters, ``inf`` for a static failure); FLife remains the definition: the test suite
+    checks the two agree to 1e-10 per PSD.
+
+    Parameters
+    ----------
+    M : dict
+        ``{0: m0, 1: m1, 2: m2, 4: m4}``, arrays (P,) [Pa^2 Hz^j] (:func:`spectral_moments`).
+    duration_s : float
+        Duration [s].
+    sn : SNCurve
+        A curve with :func:`closed_form_applies` (else ParameterError).
+    mean : array_like (P,)
+        Static mean stress [Pa] of each PSD.
+    method : str
+        One of :data:`SPECTRAL_METHODS`.
+
+    Returns
+    -------
+    ndarray (P,)
+        Damage [-] of ``duration_s`` seconds.
+    """
+    return spectral_damage_vectors(M, duration_s, sn, mean, (method,))[method]
+
+
+def spectral_damage_vectors(M: Dict[int, np.ndarray], duration_s: float, sn: SNCurve, mean,
+                            methods: Sequence[str] = SPECTRAL_METHODS) -> Dict[str, np.ndarray]:
+    """:func:`spectral_damage_vector` of several methods, ``{method: (P,)}``, sharing the
+    moments' conversion and the mean-stress factor.
+    """
+    from scipy.special import gamma
+    for method in methods:
+        _check_method(method)
+    if not closed_form_applies(sn):
+        raise ParameterError('fatigue.sn_extension', 'none with a mean-stress rule other than '
+                             'swt for the vectorised closed form',
+                             f'{sn.extension}, {sn.mean_stress}')
+    w = 2.0 * math.pi
+    s2 = _MPA * _MPA
+    out = {}
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore', under='ignore'):
+        f0, f1, f2 = (np.asarray(M[j], dtype=float) for j in (0, 1, 2))
+        f4 = np.asarray(M[4], dtype=float) if 4 in M else None
+        if f4 is None and any(m != 'narrow_band' for m in methods):
+            raise ParameterError('moments', 'm0, m1, m2 and m4', sorted(M))
+        mean = np.broadcast_to(np.asarray(mean, dtype=float), f0.shape)
+        # spectral_applicability (Pa, Hz moments; the narrow band reads m0 and m2 only)
+        loud = np.sqrt(np.where(f0 > 0, f0, 0.0)) > np.maximum(
+            NEGLIGIBLE_RMS_PA, NEGLIGIBLE_RMS_FRACTION * np.abs(mean))
+        varying02 = np.isfinite(f0) & np.isfinite(f2) & (f0 > 0) & (f2 > 0) & loud
+        # FLife's spectral data (_Moments): MPa, angular moments
+        m0, m1, m2 = f0 * s2, f1 * s2 * w, f2 * s2 * w ** 2
+        nu = np.sqrt(m2 / m0) / w
+        if f4 is not None:
+            varying = varying02 & np.isfinite(f4) & (f4 > 0)
+            m4 = f4 * s2 * w ** 4
+            m_p = np.sqrt(m4 / m2) / w
+            alpha1 = np.sqrt(m1 * m1 / (m0 * m2))
+            alpha2 = np.sqrt(m2 * m2 / (m0 * m4))
+        # the amplitude-free mean-stress factor g (sigma_ar = g s)
+        if sn.mean_stress == 'goodman':
+            sm = mean if sn.compressive_mean_benefit else np.maximum(mean, 0.0)
+            Su = sn.material.ultimate_strength
+            g = np.where(sm >= Su, np.inf, 1.0 / (1.0 - sm / Su))
+        else:
+            g = np.asarray(sn.equivalent_amplitude(np.ones_like(f0), mean), dtype=float)
+        failed = np.isinf(g)
+        k = sn.k
+        C = 0.5 * (sn.material.fatigue_strength_coefficient * _MPA / g) ** k
+        d_nb = nu * np.sqrt(2 * m0) ** k * gamma(1.0 + k / 2.0) / C
+        for method in methods:
+            ok = True
+            if method == 'narrow_band':
+                d = d_nb
+            elif method == 'tovo_benasciutti':
+                b = (alpha1 - alpha2) * (1.112 * (1 + alpha1 * alpha2 - (alpha1 + alpha2)) *
+                                         np.exp(2.11 * alpha2) + (alpha1 - alpha2)) / \
+                    ((alpha2 - 1) ** 2)
+                d = d_nb * (b + (1.0 - b) * alpha2 ** (k - 1.0))
+            elif method == 'zhao_baker':
+                a = 8.0 - 7.0 * alpha2
+                b = np.where(alpha2 < 0.9, 1.1, 1.1 + 9.0 * (alpha2 - 0.9))
+                wz = (1.0 - alpha2) / (1.0 - np.sqrt(2.0 / np.pi) * gamma(1.0 + 1.0 / b) *
+                                       a ** (-1.0 / b))
+                d = (m_p / C) * m0 ** (0.5 * k) * (
+                    wz * a ** (-k / b) * gamma(1.0 + k / b) +
+                    (1.0 - wz) * 2 ** (0.5 * k) * gamma(1.0 + 0.5 * k))
+            else:
+                c1 = (m1 / m0) * np.sqrt(m2 / m4)
+                c2 = np.sqrt(1. / (m0 * m4)) * m2
+                G1 = 2. * (c1 - c2 ** 2) / (1. + c2 ** 2)
+                R = (c2 - c1 - G1 ** 2) / (1 - c2 - G1 + G1 ** 2)
+                G2 = (1. - c2 - G1 + G1 ** 2) / (1. - R)
+                G3 = 1. - G1 - G2
+                Q = 1.25 * (c2 - G3 - G2 * R) / G1
+                d = 1 / C * (m_p * np.sqrt(m0) ** k *
+                             (G1 * (Q ** k) * gamma(1.0 + k) + (np.sqrt(2.0) ** k) *
+                              gamma(1. + k / 2.) * (G2 * abs(R) ** k + G3)))
+                # dirlik_applicability (its parameters are unit-free)
+                ok = np.isfinite(G1) & np.isfinite(G2) & np.isfinite(G3) & np.isfinite(Q) & \
+                    np.isfinite(R) & (G1 > 0.0) & (Q > 0.0)
+            # FLife's life 1/d; spectral_damage's rate 1/life (0 for an infinite life)
+            life = 1.0 / d
+            rate = np.where(np.isinf(life), 0.0, 1.0 / life)
+            rate = np.where(failed, np.inf, rate)
+            rate = np.where(ok, rate, np.nan)           # Dirlik undefined: nan, as one by one
+            out[method] = np.where(varying02 if method == 'narrow_band' else varying,
+                                   rate * float(duration_s), 0.0)
+    return out
 
 
 def _moments_of(f, G, moments):

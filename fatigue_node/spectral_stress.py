@@ -57,7 +57,9 @@ from .stress import STRESS_COMPONENTS, equivalent_stress
 __all__ = ['VON_MISES_Q', 'stress_transfer', 'stress_factor', 'stress_csd',
            'equivalent_psd', 'equivalent_psd_from_factor', 'linearised_von_mises_psd',
            'static_tensor', 'static_equivalent', 'SPECTRAL_EQUIVALENT_METHODS',
-           'max_normal_plane', 'normal_stress_psd_from_factor', 'normal_vector']
+           'max_normal_plane', 'normal_stress_psd_from_factor', 'normal_vector',
+           'VON_MISES_CHOLESKY', 'stress_factor_from_force_factor',
+           'equivalent_psd_from_force_factor']
 
 #: Von Mises quadratic form of plane stress: ``svm^2 = s^T Q s``, ``s = [sxx, syy, sxy]``.
 VON_MISES_Q = np.array([[1.0, -0.5, 0.0], [-0.5, 1.0, 0.0], [0.0, 0.0, 3.0]])
@@ -241,6 +243,84 @@ def static_equivalent(H, static_forces, method: str = 'signed_von_mises',
     (:func:`fatigue_node.stress.equivalent_stress`) on ``s_0 = H F_0``.
     """
     return np.atleast_1d(equivalent_stress(static_tensor(H, static_forces), method, component))
+
+
+#: Upper Cholesky factor of the von Mises form, ``R^T R = Q`` (:data:`VON_MISES_Q`), so
+#: ``tr(Q K K^H) = |R K|^2`` (Frobenius).
+VON_MISES_CHOLESKY = np.array([[1.0, -0.5, 0.0], [0.0, np.sqrt(0.75), 0.0],
+                               [0.0, 0.0, np.sqrt(3.0)]])
+VON_MISES_CHOLESKY.setflags(write=False)
+
+
+def _check_force_factor(FL) -> np.ndarray:
+    FL = np.asarray(FL)
+    if FL.ndim != 3:
+        raise ParameterError('force_factor', 'an array (F, nf, r) of forces per unit input '
+                             'factor', f'shape {FL.shape}')
+    return FL
+
+
+def stress_factor_from_force_factor(H, force_factor) -> np.ndarray:
+    """``K`` (nf, P, 3, r) of :func:`stress_factor` from the force factors ``H_F L`` directly.
+
+    Parameters
+    ----------
+    H : array_like (P, 3, F), or (nf, P, 3, F) complex
+        Influence matrix [Pa/N], or a dynamic stress model's response (as
+        :func:`stress_factor`).
+    force_factor : array_like (F, nf, r) complex
+        ``H_F L`` with the force axis first [N per unit input factor].
+    """
+    FL = _check_force_factor(force_factor)
+    F, nf, r = FL.shape
+    Hd = np.asarray(H)
+    if Hd.ndim == 4:
+        if Hd.shape[0] != nf or Hd.shape[2] != 3 or Hd.shape[3] != F:
+            raise ParameterError('H', f'a stress response ({nf}, P, 3, {F})',
+                                 f'shape {Hd.shape}')
+        return np.einsum('fpcj,jfr->fpcr', Hd, FL)
+    H = _check_H(H)
+    if H.shape[2] != F:
+        raise ParameterError('force_factor', f'{H.shape[2]} forces (the first axis)',
+                             f'shape {FL.shape}')
+    P = H.shape[0]
+    K = (H.reshape(P * 3, F) @ FL.reshape(F, -1)).reshape(P, 3, nf, r)
+    return K.transpose(2, 0, 1, 3)
+
+
+def equivalent_psd_from_force_factor(H, force_factor, method: str = 'signed_von_mises',
+                                     component: Optional[str] = None) -> np.ndarray:
+    """:func:`equivalent_psd_from_factor` of the quasi-static ``H`` (P, 3, F) under the force
+    factors ``force_factor`` (F, nf, r), in one matrix product (nf, P) [Pa^2/Hz]:
+    ``sum |R H_p F L|^2`` with ``R`` :data:`VON_MISES_CHOLESKY` (von Mises), or ``sum |H_pc F
+    L|^2`` (one component). Equal to the factor form to rounding (tested).
+    """
+    _check_method(method, component)
+    FL = _check_force_factor(force_factor)
+    H = _check_H(H)
+    F, nf, r = FL.shape
+    if H.shape[2] != F:
+        raise ParameterError('force_factor', f'{H.shape[2]} forces (the first axis)',
+                             f'shape {FL.shape}')
+    if method == 'component':
+        Hq = H[:, STRESS_COMPONENTS.index(component)][:, None]          # (P, 1, F)
+    else:
+        Hq = np.einsum('ab,pbf->paf', VON_MISES_CHOLESKY, H)
+    P, q = Hq.shape[:2]
+    # real and imaginary parts side by side (a real product: half the work of a complex one),
+    # squared in place, summed over the rows of R and the parts and columns of L
+    FLv = np.ascontiguousarray(FL, dtype=complex).view(np.float64).reshape(F, nf * 2 * r)
+    K = Hq.reshape(P * q, F) @ FLv
+    K *= K
+    K = K.reshape(P, q, nf * 2 * r)
+    S = K[:, 0].copy()
+    for i in range(1, q):
+        S += K[:, i]
+    S = S.reshape(P, nf, 2 * r)
+    G = S[:, :, 0].copy()
+    for i in range(1, 2 * r):
+        G += S[:, :, i]
+    return np.ascontiguousarray(G.T)
 
 
 def _check_method(method: str, component: Optional[str]) -> None:

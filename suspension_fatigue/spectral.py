@@ -84,6 +84,13 @@ class SpectralCache:
         self.curves: Dict[str, Any] = {}
         self.roads: Dict[str, Any] = {}
         self.factors: Dict[str, Any] = {}
+        self.grids: Dict[str, Any] = {}
+        self.vehicle_roads: Dict[str, Any] = {}
+        self.component_modals: Dict[Any, Any] = {}
+        self.statics: Dict[Any, Any] = {}
+        self.forms: Dict[Any, Any] = {}
+        self.means: Dict[Any, Any] = {}
+        self.moment_weights: Dict[str, Any] = {}
 
     def _put(self, table: Dict[str, Any], key: str, value):
         if len(table) >= self.MAX_ENTRIES:
@@ -116,12 +123,31 @@ class SpectralCache:
     def component(self, mount_params: Mapping, vehicle_params: Mapping,
                   key: Optional[str] = None):
         """The resolved :class:`~suspension_sim.component.ComponentParams`."""
-        from suspension_sim.component import component_params_from_dict
+        import dataclasses
+
+        from suspension_sim.component import component_cg, component_params_from_dict
         key = key or _key(mount_params, vehicle_params)
         cp = self.components.get(key)
         if cp is None:
-            cp = self._put(self.components, key,
-                           component_params_from_dict(mount_params, vehicle_params))
+            # the placement (location, location_xyz) moves the CG only: the component of the
+            # same mounts at another placement is resolved once, then its CG is placed
+            # (component_cg checks the location and the footprint on the body)
+            bkey = _key({k: v for k, v in mount_params.items()
+                         if k not in ('location', 'location_xyz')}, vehicle_params)
+            base = self.components.get(bkey)
+            if base is None:
+                base = self._put(self.components, bkey,
+                                 component_params_from_dict(mount_params, vehicle_params))
+            loc = mount_params.get('location', base.location) if hasattr(
+                mount_params, 'get') else mount_params['location']
+            xyz = mount_params.get('location_xyz') if hasattr(mount_params, 'get') else None
+            if loc == 'custom':
+                xyz = np.asarray(xyz if xyz is not None else [], dtype=float).reshape(-1)
+                if xyz.size != 3 or not np.isfinite(xyz).all():
+                    raise ParameterError('mount_force.location_xyz', 'x, y, z of the '
+                                         'component CG in m', mount_params.get('location_xyz'))
+            cg = component_cg(loc, base.outline, base.footprint, base.mount_offsets, xyz)
+            cp = self._put(self.components, key, dataclasses.replace(base, cg=cg, location=loc))
         return cp
 
     def component_frf(self, cp, ckey: str, f: np.ndarray) -> np.ndarray:
@@ -170,6 +196,84 @@ class SpectralCache:
             L = self._put(self.factors, key, road.factor(f, corners))
         return L
 
+    def grid(self, band_hz: Tuple[float, float]) -> np.ndarray:
+        """:func:`frequency_grid` of a band, cached."""
+        key = repr(tuple(float(v) for v in band_hz))
+        f = self.grids.get(key)
+        if f is None:
+            f = self._put(self.grids, key, frequency_grid(band_hz))
+        return f
+
+    def vehicle_road(self, vehicle_params: Mapping, vkey: str, road, rkey: str,
+                     f: np.ndarray) -> Dict[str, Any]:
+        """The vehicle under the unit-roughness ``road`` (per vehicle, road geometry and grid):
+        ``body`` (nf, 5, m), ``L`` (nf, m, r), the body channels' factors ``BL = body L``
+        (nf, 5, r) and ``BLt`` (5, nf r), ``corners``, ``var_travel`` and ``var_tyre``.
+        """
+        key = vkey + '|' + rkey + _grid_key(f)
+        hit = self.vehicle_roads.get(key)
+        if hit is None:
+            body, extra, corners, _ = self.body_frf(vehicle_params, f, vkey)
+            L = self.input_factor(road, corners, f, rkey)
+            BL = body @ L
+            var_ex = _variance(f, extra, L)
+            nc = len(corners)
+            hit = self._put(self.vehicle_roads, key, {
+                'body': body, 'L': L, 'BL': BL, 'corners': corners,
+                'BLt': np.ascontiguousarray(BL.transpose(1, 0, 2)).reshape(BL.shape[1], -1),
+                'var_travel': var_ex[:nc], 'var_tyre': var_ex[nc:]})
+        return hit
+
+    def component_modal(self, cp, f: np.ndarray):
+        """``(frf, resolvent)`` of the component's mount set (its mass, inertia and mounts,
+        not its placement): ``frf`` the :class:`~suspension_sim.frf.ModalFRF` of
+        :func:`~suspension_sim.frf.component_response_frf`, ``resolvent`` (n, nf) ``1 / (j w -
+        lambda)`` (None when the model is not modal).
+        """
+        from suspension_sim.frf import component_response_frf
+        key = (_mount_set_key(cp), _grid_key(f))
+        hit = self.component_modals.get(key)
+        if hit is None:
+            frf = component_response_frf(cp)
+            res = None
+            if frf.modal:
+                res = 1.0 / (2j * np.pi * f[None, :] - frf.eigenvalues[:, None])
+            hit = self._put(self.component_modals, key, (frf, res))
+        return hit
+
+    #: Placements of a mount set (same stress model, vehicle, road) evaluated directly
+    #: before its quadratic forms are built (they cost a few direct placements; a mount set
+    #: seen once, e.g. in an optimisation of the mounts, never pays for them).
+    FORMS_AFTER = 4
+
+    def placement_forms(self, cp, f, vr, modal, model, method, component, keys):
+        """:func:`_placement_forms` of a mount set once it has had :attr:`FORMS_AFTER`
+        placements (None before: those are evaluated directly).
+        """
+        key = (_mount_set_key(cp), keys, _grid_key(f), tuple(model.probe_names))
+        hit = self.forms.get(key, 0)
+        if isinstance(hit, int):
+            if hit < self.FORMS_AFTER:
+                self._put(self.forms, key, hit + 1)
+                return None
+            hit = self._put(self.forms, key, _placement_forms(cp, f, vr, modal, model.H,
+                                                              method, component))
+        return hit
+
+    def static_mounts(self, cp) -> Tuple[np.ndarray, np.ndarray]:
+        """``(F0 (3N,) N, static deflections (3N,) m)`` of the gravity preload, per mount set:
+        gravity acts as a pure heave of the body, whose transport to the CG has no lever
+        arm (``T(cg) S (g, 0, 0) = (0, 0, g, 0, 0, 0)`` exactly), so the placement does not
+        enter.
+        """
+        from suspension_sim.component import static_mount_forces
+        key = _mount_set_key(cp)
+        hit = self.statics.get(key)
+        if hit is None:
+            hit = self._put(self.statics, key, (static_mount_forces(cp).reshape(-1),
+                                                _static_deflection(cp)))
+        return hit
+
     def static_tyre_loads(self, vehicle_params: Mapping, vkey: str) -> Dict[str, float]:
         from suspension_sim.vehicle import static_tyre_loads
         hit = self.tyre_loads.get(vkey)
@@ -195,6 +299,13 @@ _ROAD_IRRELEVANT = ('road_class', 'gd_n0', 'seed', 'duration', 'dt', 'block_size
                     'sweep_f_end_hz', 'sweep_duration')
 
 
+def _mount_set_key(cp) -> tuple:
+    """What the component's state matrix depends on (not the placement)."""
+    return (float(cp.mass), cp.inertia.tobytes(), cp.mount_offsets.tobytes(),
+            cp.mount_stiffness.tobytes(), cp.mount_damping.tobytes(), float(cp.gravity),
+            tuple(cp.mount_names))
+
+
 def _grid_key(f: np.ndarray) -> str:
     return repr((float(f[0]), float(f[-1]), int(f.size), float(f[f.size // 2])))
 
@@ -207,7 +318,7 @@ def _section(params, name: str) -> Mapping:
 
 
 def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache] = None,
-                   f_hz: Optional[np.ndarray] = None) -> Dict[str, Any]:
+                   f_hz: Optional[np.ndarray] = None, factors: bool = True) -> Dict[str, Any]:
     """Closed-form spectra of one configuration (the maths of :func:`evaluate_spectral`).
 
     Parameters
@@ -219,13 +330,18 @@ def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache]
     cache : SpectralCache, optional
     f_hz : array_like, optional
         Frequencies [Hz] (default :func:`frequency_grid` of the road's band).
+    factors : bool
+        Also return the factors ``force_frf``, ``input_factor`` and ``stress_factor`` (the
+        one-way path does not need them for the PSDs: :func:`evaluate_spectral` asks without).
 
     Returns
     -------
     dict
         ``f`` (nf,) Hz; ``force_frf`` (nf, 3N, m) N/m; ``input_factor`` (nf, m, 2) (``S_Z =
-        L L^H``, m^2/Hz); ``stress_factor`` (nf, P, 3, 2) (``S_s = K K^H``, Pa^2/Hz);
-        ``G_eq`` (nf, P) Pa^2/Hz; ``mean`` (P,) Pa; ``static_tensor`` (P, 3) Pa;
+        L L^H``, m^2/Hz); ``stress_factor`` (nf, P, 3, 2) (``S_s = K K^H``, Pa^2/Hz) (these
+        three with ``factors``); ``G_eq`` (nf, P) Pa^2/Hz; ``moments`` (its spectral moments
+        ``{0, 1, 2, 4}``, (P,) each); ``band_upper_hz`` (99 % of every probe's variance
+        below it); ``mean`` (P,) Pa; ``static_tensor`` (P, 3) Pa;
         ``probe_names``; ``stress_model``; ``component`` (ComponentParams); ``road``
         (RoadSpectrum); ``corners``; the response variances ``var_point_acc``,
         ``var_point_disp`` (the component CG's body point, vertical; m^2/s^4, m^2),
@@ -233,54 +349,59 @@ def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache]
         (None coupled) ``var_deflection`` (3N, m^2), ``static_deflection`` (3N, m),
         ``var_component_acc`` (3, m^2/s^4).
     """
-    import dataclasses
-
     cache = cache if cache is not None else SpectralCache()
     road_p, veh_p = _section(params, 'road_profile'), _section(params, 'vehicle_sim')
     mount_p, fat_p = _section(params, 'mount_force'), _section(params, 'fatigue')
-    road = cache.road(road_p, _key({k: v for k, v in road_p.items()
-                                    if k not in _ROAD_IRRELEVANT[2:]}))
-    f = frequency_grid(road.band_hz) if f_hz is None else np.asarray(f_hz, dtype=float)
+    rkey = _key({k: v for k, v in road_p.items() if k not in _ROAD_IRRELEVANT})
+    road = cache.road(road_p, rkey + repr((road_p['road_class'], road_p['gd_n0'])))
+    f = cache.grid(road.band_hz) if f_hz is None else np.asarray(f_hz, dtype=float)
     vkey = _key(veh_p)
     ckey = _key(mount_p) + vkey
     skey = _key({k: fat_p[k] for k in _STRESS_KEYS + ('equivalent_stress',
                                                       'stress_component')})
-    rkey = _key({k: v for k, v in road_p.items() if k not in _ROAD_IRRELEVANT})
     key = '|'.join((ckey, skey, rkey, str(bool(coupled)), _grid_key(f)))
     base = cache.spectra.get(key)
-    if base is None:
-        unit = dataclasses.replace(road, gd_n0=1.0)
-        base = cache._put(cache.spectra, key,
-                          _unit_spectra(params, coupled, cache, f, unit, vkey, ckey, rkey))
+    if base is None or (factors and 'stress_factor' not in base):
+        from msg_tools.blas import one_blas_thread
+        unit = _unit_road(road)
+        # small matrix products: one BLAS thread is faster than several on a shared machine,
+        # and rounds alike whoever calls (the study's tasks, optimize, a script)
+        with one_blas_thread():
+            base = cache._put(cache.spectra, key, _unit_spectra(
+                params, coupled, cache, f, unit, vkey, ckey, rkey, factors, skey))
     return _scaled(base, road)
 
 
-def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey) -> Dict[str, Any]:
-    """:func:`stress_spectra` for ``road`` (whose ``Gd(n0)`` is 1 m^3)."""
-    from fatigue_node.spectral_stress import (equivalent_psd_from_factor, max_normal_plane,
-                                              normal_stress_psd_from_factor, static_equivalent,
-                                              static_tensor, stress_factor)
-    from suspension_sim.component import mount_force_channels, static_mount_forces
-    from suspension_sim.frf import body_point_frf, coupled_force_frf
+def _unit_road(road):
+    import dataclasses
+    return dataclasses.replace(road, gd_n0=1.0)
+
+
+def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey,
+                  factors=True, skey='') -> Dict[str, Any]:
+    """:func:`stress_spectra` for ``road`` (whose ``Gd(n0)`` is 1 m^3).
+
+    One-way with a modal component model (the usual case): every response is a linear
+    combination of the component's modal coordinates driven by the body channels, ``X =
+    diag(1 / (j w - lambda)) V^-1 B (H_body L)``, with ``H_body L`` once per vehicle and road,
+    ``V``, ``lambda`` once per mount set, ``V^-1 B`` per placement (:func:`_one_way_modal`);
+    otherwise (coupled, a non-modal component) the frequency responses are formed.
+    """
+    from fatigue_node.spectral_stress import (equivalent_psd_from_factor,
+                                              equivalent_psd_from_force_factor,
+                                              max_normal_plane, normal_stress_psd_from_factor,
+                                              static_equivalent, static_tensor, stress_factor,
+                                              stress_factor_from_force_factor)
+    from suspension_sim.component import mount_force_channels
+    from suspension_sim.frf import coupled_force_frf
 
     veh_p, mount_p, fat_p = params['vehicle_sim'], params['mount_force'], params['fatigue']
     cp = cache.component(mount_p, veh_p, ckey)
-    body, extra, corners, _ = cache.body_frf(veh_p, f, vkey)
-    L = cache.input_factor(road, corners, f, rkey)
+    vr = cache.vehicle_road(veh_p, vkey, road, rkey, f)
+    body, L, corners = vr['body'], vr['L'], vr['corners']
     n3 = 3 * cp.n_mounts
     out: Dict[str, Any] = {'var_deflection': None, 'static_deflection': None,
                            'var_component_acc': None}
-    if coupled:
-        if veh_p['model'] != 'full_car':
-            raise ParameterError('vehicle_sim.model', 'full_car with the coupled model',
-                                 veh_p['model'])
-        HF = coupled_force_frf(veh_p, cp)(f)
-    else:
-        Hc = cache.component_frf(cp, ckey, f) @ body                # (nf, 6N+3, m)
-        HF = Hc[:, :n3]
-        out['var_deflection'] = _variance(f, Hc[:, n3:2 * n3], L)
-        out['static_deflection'] = _static_deflection(cp)
-        out['var_component_acc'] = _variance(f, _component_acc(cp, f, body, Hc[:, 2 * n3:]), L)
     model = cache.stress_model(fat_p, mount_p)
     channels = tuple(mount_force_channels(cp.mount_names)[1:])
     if tuple(model.force_channels) != channels:
@@ -290,29 +411,180 @@ def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey) -> Dict[str
     # force at each frequency; the static mean is its quasi-static H on the preload
     dynamic = getattr(model, 'stress_dynamics', 'quasi_static') != 'quasi_static' and \
         hasattr(model, 'frequency_response')
-    K = stress_factor(model.frequency_response(f) if dynamic else model.H, HF, L)
-    F0 = static_mount_forces(cp).reshape(-1)
-    s0 = static_tensor(model.H, F0)
+    Hs = model.frequency_response(f) if dynamic else model.H
+    if coupled:
+        if veh_p['model'] != 'full_car':
+            raise ParameterError('vehicle_sim.model', 'full_car with the coupled model',
+                                 veh_p['model'])
+        modal = None
+    else:
+        modal = cache.component_modal(cp, f)
+        if modal[1] is None:
+            modal = None
+    K = G_eq = None
+    forms = None
+    if modal is not None and not (dynamic or factors or method == 'max_abs_principal'):
+        forms = cache.placement_forms(cp, f, vr, modal, model, method, component,
+                                      (skey, vkey, rkey))
+    if forms is not None:
+        # a further placement of a mount set seen before: quadratic forms in (1, x, y, z)
+        c = np.concatenate([[1.0], np.asarray(cp.cg, dtype=float)])
+        w = np.array([fa * c[a] * c[b] for a, b, fa in _PAIRS])
+        out['var_deflection'] = w @ forms['defl']
+        out['var_component_acc'] = w @ forms['acc']
+        out['static_deflection'] = cache.static_mounts(cp)[1]
+        G_eq = (w @ forms['G']).reshape(f.size, -1)
+    elif modal is not None:
+        FL, defl, acc = _one_way_modal(cp, f, vr, modal)
+        out['var_deflection'] = _variance_of_factor(f, defl)
+        out['var_component_acc'] = _variance_of_factor(f, acc)
+        out['static_deflection'] = cache.static_mounts(cp)[1]
+        if dynamic or factors or method == 'max_abs_principal':
+            K = stress_factor_from_force_factor(Hs, FL)
+        else:
+            G_eq = equivalent_psd_from_force_factor(model.H, FL, method, component)
+        if factors:
+            out['force_frf'] = cache.component_frf(cp, ckey, f)[:, :n3] @ body
+    else:
+        if coupled:
+            HF = coupled_force_frf(veh_p, cp)(f)
+        else:
+            Hc = cache.component_frf(cp, ckey, f) @ body                # (nf, 6N+3, m)
+            HF = Hc[:, :n3]
+            out['var_deflection'] = _variance(f, Hc[:, n3:2 * n3], L)
+            out['static_deflection'] = _static_deflection(cp)
+            out['var_component_acc'] = _variance(
+                f, _component_acc(cp, f, body, Hc[:, 2 * n3:]), L)
+        K = stress_factor(Hs, HF, L)
+        out['force_frf'] = HF
+    F0 = cache.static_mounts(cp)[0]
+    mkey = (skey, _mount_set_key(cp), tuple(model.probe_names))
+    statics = cache.means.get(mkey)
+    if statics is None:
+        s0 = static_tensor(model.H, F0)
+        statics = cache._put(cache.means, mkey, (s0, None if method == 'max_abs_principal'
+                                                 else static_equivalent(model.H, F0, method,
+                                                                        component)))
+    s0 = statics[0]
     if method == 'max_abs_principal':
         # the critical plane of maximum normal-stress variance (docs/spectral.md)
         a = max_normal_plane(K, f)
         G_eq = normal_stress_psd_from_factor(K, a)
         mean = np.einsum('pa,pa->p', a, s0)
     else:
-        G_eq = equivalent_psd_from_factor(K, method, component)
-        mean = static_equivalent(model.H, F0, method, component)
-    a_pt = body_point_frf(body, float(cp.cg[0]), float(cp.cg[1]))[:, None, :]
+        if G_eq is None:
+            G_eq = equivalent_psd_from_factor(K, method, component)
+        mean = statics[1]
+    if factors:
+        out.update({'input_factor': L, 'stress_factor': K})
+    BL = vr['BL']
+    x, y = float(cp.cg[0]), float(cp.cg[1])
+    a_pt = (BL[:, 0] - x * BL[:, 1] + y * BL[:, 2])[:, None]           # (nf, 1, r)
     jw2 = (2j * np.pi * f) ** 2
-    var_ex = _variance(f, extra, L)
-    nc = len(corners)
-    out.update({'f': f, 'force_frf': HF, 'input_factor': L, 'stress_factor': K,
-                'G_eq': G_eq, 'mean': mean, 'static_tensor': s0,
+    out.update({'f': f, 'G_eq': G_eq, 'mean': mean, 'static_tensor': s0,
+                'moments': _moments(cache, f, G_eq), 'band_upper_hz': _band_upper(f, G_eq),
                 'probe_names': model.probe_names,
                 'stress_model': model, 'component': cp, 'road': road, 'corners': corners,
-                'var_point_acc': float(_variance(f, a_pt, L)[0]),
-                'var_point_disp': float(_variance(f, a_pt / jw2[:, None, None], L)[0]),
-                'var_travel': var_ex[:nc], 'var_tyre': var_ex[nc:]})
+                'var_point_acc': float(_variance_of_factor(f, np.swapaxes(a_pt, 0, 1))[0]),
+                'var_point_disp': float(_variance_of_factor(
+                    f, np.swapaxes(a_pt / jw2[:, None, None], 0, 1))[0]),
+                'var_travel': vr['var_travel'], 'var_tyre': vr['var_tyre']})
     return out
+
+
+#: The pairs ``(a, b, factor)`` of the quadratic forms in ``c = (1, x, y, z)``: ``sum factor
+#: c_a c_b F_ab`` over ``a <= b`` (off-diagonal terms twice).
+_PAIRS = tuple((a, b, 1.0 if a == b else 2.0) for a in range(4) for b in range(a, 4))
+
+
+def _placement_forms(cp, f, vr, modal, H, method, component) -> Dict[str, np.ndarray]:
+    """Every one-way PSD and variance of a mount set as quadratic forms of its CG ``(x, y,
+    z)``.
+
+    The component's input matrix is affine in the CG (:func:`suspension_sim.frf.
+    component_input_matrix`: ``B(cg) = B_0 + x B_x + y B_y + z B_z``, exactly, its entries
+    being the CG's coordinates), so every factor is ``K(cg) = sum_a c_a K_a``, ``c = (1, x, y,
+    z)``, and every PSD ``sum |K|^2 = sum_ab c_a c_b Re(K_a K_b^H)``: ten terms per PSD
+    (:data:`_PAIRS`), computed once per mount set, stress model, vehicle and road; a placement
+    then costs ten products. Returns ``G`` (10, nf P) (the equivalent stress PSD's terms),
+    ``defl`` (10, 3N) and ``acc`` (10, 3) (the variances' terms).
+    """
+    import dataclasses
+
+    from fatigue_node.spectral_stress import VON_MISES_CHOLESKY
+    from fatigue_node.stress import STRESS_COMPONENTS
+    from suspension_sim.component import body_input_matrix, transport
+    from suspension_sim.frf import component_input_matrix
+    H = np.asarray(H, dtype=float)
+    if method == 'component':
+        Hq = H[:, STRESS_COMPONENTS.index(component)][:, None]
+    else:
+        Hq = np.einsum('ab,pbf->paf', VON_MISES_CHOLESKY, H)
+    P, q, F = Hq.shape
+    Hq = Hq.reshape(P * q, F)
+    nf = f.size
+    frf, res = modal
+    r = vr['BL'].shape[2]
+    # the four bases at once: B_0 (CG at the origin, with gravity) and B_x, B_y, B_z
+    B0 = component_input_matrix(dataclasses.replace(cp, cg=np.zeros(3)))
+    base0 = (transport(np.zeros(3)) @ body_input_matrix())[:3]
+    Bs, bases = [B0], [base0]
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        Bs.append(component_input_matrix(dataclasses.replace(cp, cg=e)) - B0)
+        bases.append((transport(e) @ body_input_matrix())[:3] - base0)
+    Vinv = frf.eigenvector_inverse
+    n = Vinv.shape[0]
+    Bm = np.concatenate([Vinv @ B for B in Bs])                        # (4 n, 5)
+    X = (Bm @ vr['BLt']).reshape(4, n, nf, r) * res[None, :, :, None]
+    Y = (frf.modal_output_matrix @ X.transpose(1, 0, 2, 3).reshape(n, -1)).reshape(
+        -1, 4, nf, r)                                                  # (6N+3, 4, nf, r)
+    n3 = 3 * cp.n_mounts
+    # stresses: real and imaginary parts of the r columns as rows, (F, 4, 2r, nf)
+    FLv = np.ascontiguousarray(np.ascontiguousarray(Y[:n3]).view(np.float64).reshape(
+        F, 4, nf, 2 * r).transpose(0, 1, 3, 2))
+    K = (Hq @ FLv.reshape(F, -1)).reshape(P, q, 4, 2 * r, nf)
+    Ks = [np.ascontiguousarray(K[:, :, a]).reshape(P, -1, nf) for a in range(4)]
+    G = np.stack([(Ks[a] * Ks[b]).sum(axis=1).T.reshape(-1) for a, b, _ in _PAIRS])
+    jw = 2j * np.pi * f
+
+    def parts(Z):                   # (m, nf, r) complex -> (m, 2r, nf) real
+        return np.ascontiguousarray(np.ascontiguousarray(Z).view(np.float64).transpose(0, 2, 1))
+    Ds = [parts(Y[n3:2 * n3, a]) for a in range(4)]
+    As = [parts(jw[None, :, None] * Y[2 * n3:, a] + (bases[a] @ vr['BLt'][:3]).reshape(3, nf, r))
+          for a in range(4)]
+    w = _trapezoid_weights(f)
+    defl = np.stack([(Ds[a] * Ds[b]).sum(axis=1) @ w for a, b, _ in _PAIRS])
+    acc = np.stack([(As[a] * As[b]).sum(axis=1) @ w for a, b, _ in _PAIRS])
+    return {'G': G, 'defl': defl, 'acc': acc}
+
+
+def _one_way_modal(cp, f, vr, modal, gravity: bool = True):
+    """Factors (rows, nf, r) of the mount forces (3N), the dynamic mount deflections (3N)
+    and the component CG's absolute acceleration (3) under the unit road, one-way, from the
+    component's modal decomposition: ``X = R (V^-1 B) (H_body L)`` (n, nf, r) and ``Y = C V
+    X`` (:func:`suspension_sim.frf.component_response_frf`'s outputs).
+    """
+    import dataclasses
+
+    from suspension_sim.component import body_input_matrix, transport
+    from suspension_sim.frf import component_input_matrix
+    frf, res = modal
+    nf, r = f.size, vr['BL'].shape[2]
+    B = component_input_matrix(cp)
+    if not gravity:                 # the CG's part of B alone (the terms of _placement_forms)
+        B = B - component_input_matrix(dataclasses.replace(cp, cg=np.zeros(3)))
+    Bm = frf.eigenvector_inverse @ B                                   # (n, 5)
+    X = (Bm @ vr['BLt']).reshape(-1, nf, r) * res[:, :, None]
+    Y = (frf.modal_output_matrix @ X.reshape(X.shape[0], -1)).reshape(-1, nf, r)
+    n3 = 3 * cp.n_mounts
+    base = (transport(cp.cg) @ body_input_matrix())[:3]               # body acc -> CG acc
+    if not gravity:
+        base = base - (transport(np.zeros(3)) @ body_input_matrix())[:3]
+    acc = (2j * np.pi * f)[None, :, None] * Y[2 * n3:] + \
+        (base @ vr['BLt'][:3]).reshape(3, nf, r)
+    return Y[:n3], Y[n3:2 * n3], acc
 
 
 _SCALED_VARIANCES = ('var_deflection', 'var_component_acc', 'var_point_acc', 'var_point_disp',
@@ -320,19 +592,50 @@ _SCALED_VARIANCES = ('var_deflection', 'var_component_acc', 'var_point_acc', 'va
 
 
 def _scaled(base: Dict[str, Any], road) -> Dict[str, Any]:
-    """The unit-roughness spectra ``base`` for ``road``'s ``Gd(n0)`` (every PSD and variance
-    times ``Gd(n0)``, every factor times its root).
+    """The unit-roughness spectra ``base`` for ``road``'s ``Gd(n0)`` (every PSD, moment and
+    variance times ``Gd(n0)``, every factor times its root).
     """
     g = road.gd_n0
     out = dict(base)
     for k in _SCALED_VARIANCES:
         if out[k] is not None:
             out[k] = out[k] * g
+    out['moments'] = {j: v * g for j, v in base['moments'].items()}
+    out['damage_memo'] = base.setdefault('damage_memo', {})     # shared by the road classes
     r = math.sqrt(g)
-    out['input_factor'] = base['input_factor'] * r
-    out['stress_factor'] = base['stress_factor'] * r
+    for k in ('input_factor', 'stress_factor'):
+        if k in base:
+            out[k] = base[k] * r
     out['road'] = road
     return out
+
+
+def _trapezoid_weights(f: np.ndarray) -> np.ndarray:
+    """Weights ``w`` (nf,) with ``w @ y = np.trapezoid(y, f)``."""
+    w = np.zeros(f.size)
+    d = np.diff(f)
+    w[:-1] += 0.5 * d
+    w[1:] += 0.5 * d
+    return w
+
+
+def _moments(cache: SpectralCache, f: np.ndarray, G: np.ndarray) -> Dict[int, np.ndarray]:
+    """:func:`fatigue_node.spectral.spectral_moments` (orders 0, 1, 2, 4) of the columns of
+    ``G`` (nf, P) as one product with the trapezoid weights times ``f^j`` (cached per grid).
+    """
+    key = _grid_key(f)
+    W = cache.moment_weights.get(key)
+    if W is None:
+        w = _trapezoid_weights(f)
+        W = cache._put(cache.moment_weights, key, np.stack([w * f ** j for j in (0, 1, 2, 4)]))
+    M = W @ G
+    return {j: M[i] for i, j in enumerate((0, 1, 2, 4))}
+
+
+def _variance_of_factor(f: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Variances (q,) of outputs with factors ``Y`` (q, nf, r) (``S_y = Y Y^H``)."""
+    V = np.ascontiguousarray(Y, dtype=complex).view(np.float64)
+    return np.trapezoid(np.einsum('qfk,qfk->qf', V, V), f, axis=1)
 
 
 def _variance(f: np.ndarray, H: np.ndarray, L: np.ndarray) -> np.ndarray:
@@ -344,8 +647,8 @@ def _variance(f: np.ndarray, H: np.ndarray, L: np.ndarray) -> np.ndarray:
 
 def _band_upper(f: np.ndarray, G: np.ndarray, energy: float = 0.99) -> Optional[float]:
     """Frequency below which ``energy`` of each PSD column's variance lies; largest [Hz]."""
-    from scipy.integrate import cumulative_trapezoid
-    cum = cumulative_trapezoid(G, f, axis=0, initial=0.0)
+    cum = np.zeros_like(G)
+    np.cumsum(0.5 * np.diff(f)[:, None] * (G[1:] + G[:-1]), axis=0, out=cum[1:])
     total = cum[-1]
     ok = total > 0
     if not ok.any():
@@ -409,8 +712,8 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
     from fatigue_node import margins as mg
     from fatigue_node.miner import life_from_damage
     from fatigue_node.plate_fe import natural_frequency_warning
-    from fatigue_node.spectral import (SPECTRAL_METHODS, expected_max_amplitude,
-                                       spectral_damage, spectral_moments)
+    from fatigue_node.spectral import (SPECTRAL_METHODS, closed_form_applies,
+                                       expected_max_amplitude)
     from suspension_sim.vehicle import TYRE_PULL_WARN_FRACTION
 
     methods = tuple(methods)
@@ -421,48 +724,20 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
         raise ParameterError('spectral_method', 'one of the methods evaluated (' +
                              ', '.join(methods) + ')', method)
     cache = cache if cache is not None else SpectralCache()
-    sp = stress_spectra(params, coupled, cache)
+    sp = stress_spectra(params, coupled, cache, factors=False)
     road_p, fat_p = params['road_profile'], params['fatigue']
     T = float(road_p['duration'] if duration_s is None else duration_s)
     if not (T > 0 and math.isfinite(T)):
         raise ParameterError('road_profile.duration', 'a record length > 0 s for the '
                              'spectral damage', T)
     sn, n_ref = cache.sn_curve(fat_p)
-    f, G, mean = sp['f'], sp['G_eq'], sp['mean']
-    M = spectral_moments(f, G)
-    # screening: the narrow-band damage of every probe on the Basquin line with its static
-    # mean's factor (FLife's narrow-band formula, vectorised over the probes; MPa)
-    nb = _narrow_band_screen(M, mean, sn, T)
+    mean, M = sp['mean'], sp['moments']
     names = sp['probe_names']
-
-    def moments(i):
-        return {j: float(M[j][i]) for j in M}
-
-    # the worst probe: evaluate the method on the probes in decreasing narrow-band order
-    # until the narrow band (an upper bound of the methods, with a factor 2 to spare: see
-    # SCREEN_FACTOR) falls below the largest damage found
-    primary: Dict[int, float] = {}
-    best = -1.0
-    for i in np.argsort(-nb, kind='stable'):
-        i = int(i)
-        if primary and nb[i] < SCREEN_FACTOR * best:
-            break
-        d = spectral_damage(None, None, T, sn, float(mean[i]), method, moments=moments(i))
-        primary[i] = d
-        if not math.isnan(d) and d > best:
-            best = d
-    finite = {i: d for i, d in primary.items() if not math.isnan(d)}
-    worst = max(finite, key=finite.get) if finite else next(iter(primary))
-    mw = moments(worst)
-    by_method = {m: (primary[worst] if m == method else
-                     spectral_damage(None, None, T, sn, float(mean[worst]), m, moments=mw))
-                 for m in methods}
-    by_method = {m: (None if math.isnan(d) else d) for m, d in by_method.items()}
-    D = primary[worst]
-    if math.isnan(D):
-        D = by_method.get('narrow_band') or spectral_damage(None, None, T, sn,
-                                                            float(mean[worst]), 'narrow_band',
-                                                            moments=mw)
+    if closed_form_applies(sn):
+        worst, D, by_method = _worst_scaled(sp, sn, T, method, methods)
+    else:
+        worst, D, by_method = _worst_screened(M, mean, sn, T, method, methods)
+    mw = {j: float(M[j][worst]) for j in M}
     speed = float(road_p['speed_kmh'])
     life = life_from_damage(D, T, speed)
     peak = expected_max_amplitude(mw, T)
@@ -471,7 +746,7 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
     # validity flags (the time domain's, estimated from the spectra)
     validity = {'sn_extrapolation': mg.sn_extrapolation_flag(sn, smax)}
     f1 = getattr(sp['stress_model'], 'natural_frequency_hz', None)
-    band = _band_upper(f, G)
+    band = sp['band_upper_hz']
     warning = None if band is None else natural_frequency_warning(f1, band)
     quasi_static_check = {'natural_frequency_hz': f1, 'stress_band_upper_hz': band,
                           'warning': warning}
@@ -538,6 +813,103 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
            'suspension_travel_3sigma_m': travel,
            'rms_component_acceleration_m_s2': acc_c}
     return row
+
+
+def _worst_scaled(sp, sn, T, method, methods):
+    """:func:`_worst_closed_form` reusing another road class of the same spectra: every PSD
+    scales with ``Gd(n0)`` and the static mean does not, so for a power law each closed form
+    scales as ``(Gd / Gd_0)^(k/2)`` (the mean-stress factor is amplitude-free, the bandwidth
+    parameters scale-free) and the worst probe is the same. Used only when no probe changes
+    between "constant" and "varying" (the absolute rms threshold of
+    :func:`fatigue_node.spectral.spectral_applicability`) and the scaled damage stays finite;
+    otherwise, and for the first class, evaluated.
+    """
+    from fatigue_node.spectral import NEGLIGIBLE_RMS_FRACTION, NEGLIGIBLE_RMS_PA
+    M, mean = sp['moments'], sp['mean']
+    memo = sp.get('damage_memo')
+    gd = float(sp['road'].gd_n0)
+    key = (sn.material, sn.mean_stress, sn.compressive_mean_benefit, float(sn.k), float(T),
+           method, tuple(methods))
+    with np.errstate(invalid='ignore'):
+        loud = np.sqrt(np.where(M[0] > 0, M[0], 0.0)) > np.maximum(
+            NEGLIGIBLE_RMS_PA, NEGLIGIBLE_RMS_FRACTION * np.abs(mean))
+    hit = memo.get(key) if memo is not None else None
+    if hit is not None and np.array_equal(hit[1], loud):
+        gd0, _, worst, D0, by0 = hit
+        scale = (gd / gd0) ** (0.5 * sn.k)
+        D = D0 * scale
+        by_method = {m: (None if v is None else v * scale) for m, v in by0.items()}
+        if math.isfinite(D) or not math.isfinite(D0):
+            return worst, D, by_method
+    worst, D, by_method = _worst_closed_form(M, mean, sn, T, method, methods)
+    if memo is not None and len(memo) < 64:
+        memo[key] = (gd, loud, worst, D, by_method)
+    return worst, D, by_method
+
+
+def _worst_closed_form(M, mean, sn, T, method, methods):
+    """Worst probe, its damage and ``{method: damage or None}`` for a closed-form curve: every
+    probe evaluated at once (:func:`fatigue_node.spectral.spectral_damage_vector`, FLife's
+    formulas on arrays); the worst is the largest finite damage of ``method`` (ties: the
+    first in decreasing narrow-band order, as the screened search), the narrow-band order's
+    first when none is finite.
+    """
+    from fatigue_node.spectral import spectral_damage_vectors
+    dam = spectral_damage_vectors(M, T, sn, mean, tuple(dict.fromkeys(methods)))
+    primary = dam[method]
+    finite = ~np.isnan(primary)
+    top = np.flatnonzero(finite & (primary == np.max(primary[finite]))) if finite.any() \
+        else np.arange(primary.size)
+    if top.size == 1:
+        worst = int(top[0])
+    else:
+        nb = _narrow_band_screen(M, mean, sn, T)
+        order = np.argsort(-nb, kind='stable')
+        worst = int(order[np.isin(order, top)][0])
+    by_method = {m: (None if math.isnan(float(dam[m][worst])) else float(dam[m][worst]))
+                 for m in methods}
+    D = float(primary[worst])
+    if math.isnan(D):
+        D = by_method.get('narrow_band') or float(
+            spectral_damage_vectors(M, T, sn, mean, ('narrow_band',))['narrow_band'][worst])
+    return worst, D, by_method
+
+
+def _worst_screened(M, mean, sn, T, method, methods):
+    """As :func:`_worst_closed_form` for the curves FLife's closed forms cannot express
+    (knee, SWT): FLife's density integrals one probe at a time, on the probes in decreasing
+    narrow-band order until the narrow band (an upper bound of the methods, with a factor 2
+    to spare: :data:`SCREEN_FACTOR`) falls below the largest damage found.
+    """
+    from fatigue_node.spectral import spectral_damage
+    nb = _narrow_band_screen(M, mean, sn, T)
+
+    def moments(i):
+        return {j: float(M[j][i]) for j in M}
+
+    primary: Dict[int, float] = {}
+    best = -1.0
+    for i in np.argsort(-nb, kind='stable'):
+        i = int(i)
+        if primary and nb[i] < SCREEN_FACTOR * best:
+            break
+        d = spectral_damage(None, None, T, sn, float(mean[i]), method, moments=moments(i))
+        primary[i] = d
+        if not math.isnan(d) and d > best:
+            best = d
+    finite = {i: d for i, d in primary.items() if not math.isnan(d)}
+    worst = max(finite, key=finite.get) if finite else next(iter(primary))
+    mw = moments(worst)
+    by_method = {m: (primary[worst] if m == method else
+                     spectral_damage(None, None, T, sn, float(mean[worst]), m, moments=mw))
+                 for m in methods}
+    by_method = {m: (None if math.isnan(d) else d) for m, d in by_method.items()}
+    D = primary[worst]
+    if math.isnan(D):
+        D = by_method.get('narrow_band') or spectral_damage(None, None, T, sn,
+                                                            float(mean[worst]), 'narrow_band',
+                                                            moments=mw)
+    return worst, D, by_method
 
 
 def _narrow_band_screen(M: Dict[int, np.ndarray], mean: np.ndarray, sn, T: float) -> np.ndarray:

@@ -52,7 +52,7 @@ from .lti import StateSpace
 
 __all__ = ['ModalFRF', 'MODAL_MAX_COND', 'BODY_CHANNELS', 'vehicle_body_frf',
            'vehicle_output_frf', 'component_force_frf', 'component_response_frf',
-           'one_way_force_frf',
+           'component_input_matrix', 'one_way_force_frf',
            'coupled_force_frf', 'body_point_frf', 'foh_response_factor']
 
 #: Above this (1-norm) condition number of the eigenvector matrix the response is solved
@@ -128,10 +128,18 @@ class ModalFRF:
         except np.linalg.LinAlgError:
             Vinv, cond = None, np.inf
         self.modal = bool(np.isfinite(cond) and cond <= MODAL_MAX_COND)
+        #: ``V^-1`` (None when not modal): modal input matrices ``V^-1 B`` of other models
+        #: with the same ``A`` (:func:`component_input_matrix`).
+        self.eigenvector_inverse = Vinv if self.modal else None
         if self.modal:
             self._Cm = model.C @ V                          # (p, n)
             self._Bm0 = Vinv @ self._B0                     # (n, m)
             self._Bm1 = None if self._B1 is None else Vinv @ self._B1
+
+    @property
+    def modal_output_matrix(self) -> Optional[np.ndarray]:
+        """``C V`` (p, n) complex (None when not modal)."""
+        return self._Cm if self.modal else None
 
     @property
     def shape(self) -> Tuple[int, int]:
@@ -148,9 +156,9 @@ class ModalFRF:
         jw = 2j * np.pi * f
         if self.modal:
             r = 1.0 / (jw[:, None] - self.eigenvalues[None, :])         # (nf, n)
-            H = (self._Cm[None] * r[:, None, :]) @ self._Bm0 + self._D0[None]
+            H = _modal_sum(r, self._Cm, self._Bm0) + self._D0[None]
             if self._Bm1 is not None:
-                H1 = (self._Cm[None] * r[:, None, :]) @ self._Bm1 + self._D1[None]
+                H1 = _modal_sum(r, self._Cm, self._Bm1) + self._D1[None]
                 H = H + jw[:, None, None] * H1
             return H
         n = self._A.shape[0]
@@ -166,6 +174,16 @@ class ModalFRF:
                 H = H + w * (Y[:, m0:] + self._D1)
             out[i] = H
         return out
+
+
+def _modal_sum(r: np.ndarray, Cm: np.ndarray, Bm: np.ndarray) -> np.ndarray:
+    """``Cm diag(r_f) Bm`` for every row ``r_f`` of ``r`` (nf, n): (nf, p, m), as one matrix
+    product ``r @ W`` with ``W[k, (i, j)] = Cm[i, k] Bm[k, j]``.
+    """
+    p, n = Cm.shape
+    m = Bm.shape[1]
+    W = (Cm.T[:, :, None] * Bm[:, None, :]).reshape(n, p * m)
+    return (r @ W).reshape(r.shape[0], p, m)
 
 
 def vehicle_output_frf(vehicle_params: Mapping, outputs: Sequence[str]) -> ModalFRF:
@@ -223,6 +241,21 @@ def component_response_frf(cp) -> ModalFRF:
     full = StateSpace(model.A, model.B, C, np.zeros((C.shape[0], model.n_inputs)),
                       model.state_names, model.input_names, names)
     return ModalFRF(full)
+
+
+def component_input_matrix(cp) -> np.ndarray:
+    """Input matrix ``B`` (12, 5) of :func:`component_model` ``(cp, gravity_tilt=True)``: the
+    only part of the component's model that depends on its placement (the CG's position
+    ``cp.cg``); ``A`` depends on the mass, inertia and mounts alone, so one modal
+    decomposition serves every placement of a mount set (``V^-1 B`` per placement:
+    :attr:`ModalFRF.eigenvector_inverse`).
+    """
+    from .component import body_input_matrix, transport
+    B = np.zeros((12, 5))
+    B[6:, :3] = -transport(cp.cg) @ body_input_matrix()
+    B[6, 3] = cp.gravity
+    B[7, 4] = -cp.gravity
+    return B
 
 
 def one_way_force_frf(body: np.ndarray, component: ModalFRF, f_hz) -> np.ndarray:
