@@ -35,6 +35,7 @@ import numpy as np
 from msg_tools.errors import InputFileError, ParameterError
 
 from .stress import STRESS_COMPONENTS
+from .table_io import component_order, load_npz, parse_float, read_by_suffix, read_csv_records
 
 __all__ = ['InfluenceMatrix', 'read_influence', 'write_influence', 'FORMAT_VERSION']
 
@@ -123,60 +124,26 @@ def write_influence(path, H, probe_names: Sequence[str], force_channels: Sequenc
 
 
 def _read_npz(path: Path) -> InfluenceMatrix:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise InputFileError(path, f'not a readable NPZ file ({exc})') from None
-    for key in ('H', 'probe_names', 'force_channels', 'components'):
-        if key not in data:
-            raise InputFileError(path, f'missing array {key!r} (expected H, probe_names, '
-                                       'force_channels, components[, probe_xy])')
-    version = int(data.get('format_version', FORMAT_VERSION))
-    if version != FORMAT_VERSION:
-        raise InputFileError(path, f'format_version {version} not supported '
-                                   f'(expected {FORMAT_VERSION})')
-    comps = [str(c) for c in data['components']]
-    if sorted(comps) != sorted(STRESS_COMPONENTS):
-        raise InputFileError(path, f'components: expected sxx, syy, sxy, got {comps}')
+    data = load_npz(path, ('H', 'probe_names', 'force_channels', 'components'),
+                    'H, probe_names, force_channels, components[, probe_xy]', FORMAT_VERSION)
+    order = component_order(path, data['components'])
     H = np.asarray(data['H'])
     if H.ndim != 3 or H.shape[1] != 3:
         raise InputFileError(path, f'H: expected shape (P, 3, F), got {H.shape}')
-    H = H[:, [comps.index(c) for c in STRESS_COMPONENTS], :]
-    return _check(path, H, data['probe_names'], data['force_channels'], data.get('probe_xy'))
-
-
-def _float(path, text: str, where: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise InputFileError(path, f'{where}: expected a number, got {text!r}') from None
+    H = H[:, order, :]
+    return _check(path, H, data['probe_names'], data['force_channels'],
+                  data['probe_xy'] if 'probe_xy' in data else None)
 
 
 def _read_csv(path: Path) -> InfluenceMatrix:
-    try:
-        with open(path, newline='') as fh:
-            lines = [(i + 1, ln) for i, ln in enumerate(fh)
-                     if ln.strip() and not ln.lstrip().startswith('#')]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(path, f'cannot read CSV ({exc})') from None
-    if not lines:
-        raise InputFileError(path, 'no header line (probe,component,[x,y,]channels...)')
-    rows = list(csv.reader([ln for _, ln in lines]))
-    header = [h.strip() for h in rows[0]]
-    if header[:2] != ['probe', 'component']:
-        raise InputFileError(path, f'header must start with probe,component; got {header[:2]}')
+    header, records = read_csv_records(path, ('probe', 'component'))
     has_xy = header[2:4] == ['x', 'y']
     first = 4 if has_xy else 2
     channels = header[first:]
     if not channels:
         raise InputFileError(path, 'no force channel columns after probe,component[,x,y]')
     probes, values, xy = [], {}, {}
-    for (lineno, _), row in zip(lines[1:], rows[1:]):
-        row = [r.strip() for r in row]
-        if len(row) != len(header):
-            raise InputFileError(path, f'line {lineno}: expected {len(header)} fields, '
-                                       f'got {len(row)}')
+    for lineno, row in records:
         name, comp = row[0], row[1]
         if comp not in STRESS_COMPONENTS:
             raise InputFileError(path, f'line {lineno}: component must be sxx, syy or sxy, '
@@ -186,10 +153,10 @@ def _read_csv(path: Path) -> InfluenceMatrix:
             values[name] = {}
         if comp in values[name]:
             raise InputFileError(path, f'line {lineno}: probe {name!r} {comp} given twice')
-        values[name][comp] = [_float(path, v, f'line {lineno} column {channels[k]}')
+        values[name][comp] = [parse_float(path, v, f'line {lineno} column {channels[k]}')
                               for k, v in enumerate(row[first:])]
         if has_xy:
-            p_xy = tuple(np.nan if v == '' else _float(path, v, f'line {lineno} x/y')
+            p_xy = tuple(np.nan if v == '' else parse_float(path, v, f'line {lineno} x/y')
                          for v in row[2:4])
             if name in xy and not np.array_equal(np.array(xy[name]), np.array(p_xy),
                                                  equal_nan=True):
@@ -215,12 +182,4 @@ def read_influence(path) -> InfluenceMatrix:
     InputFileError
         Missing, unreadable or malformed file (the message names the line or array).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, 'no such influence file')
-    suffix = path.suffix.lower()
-    if suffix == '.npz':
-        return _read_npz(path)
-    if suffix == '.csv':
-        return _read_csv(path)
-    raise InputFileError(path, 'expected a .csv or .npz influence file')
+    return read_by_suffix(path, 'influence', _read_npz, _read_csv)

@@ -44,6 +44,7 @@ from msg_tools.errors import InputFileError, ParameterError
 
 from .modal_stress import ModalBasis
 from .stress import STRESS_COMPONENTS
+from .table_io import component_order, load_npz, parse_float, read_by_suffix, read_csv_records
 
 __all__ = ['read_modes', 'write_modes', 'FORMAT_VERSION']
 
@@ -155,66 +156,30 @@ def write_modes(path, frequencies_hz, modal_masses_kg, mount_shapes,
 
 
 def _read_npz(path: Path) -> ModalBasis:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise InputFileError(path, f'not a readable NPZ file ({exc})') from None
     need = ('frequencies_hz', 'modal_masses_kg', 'force_channels', 'mount_shapes',
             'probe_names', 'components', 'stress_shapes')
-    for key in need:
-        if key not in data:
-            raise InputFileError(path, f'missing array {key!r} (expected {", ".join(need)})')
-    version = int(data.get('format_version', FORMAT_VERSION))
-    if version != FORMAT_VERSION:
-        raise InputFileError(path, f'format_version {version} not supported '
-                                   f'(expected {FORMAT_VERSION})')
-    comps = [str(c) for c in data['components']]
-    if sorted(comps) != sorted(STRESS_COMPONENTS):
-        raise InputFileError(path, f'components: expected sxx, syy, sxy, got {comps}')
+    data = load_npz(path, need, ', '.join(need), FORMAT_VERSION)
+    order = component_order(path, data['components'])
     S = np.asarray(data['stress_shapes'])
     if S.ndim != 3 or S.shape[1] != 3:
         raise InputFileError(path, f'stress_shapes: expected shape (P, 3, K), got {S.shape}')
-    S = S[:, [comps.index(c) for c in STRESS_COMPONENTS], :]
+    S = S[:, order, :]
     return _basis(path, data['frequencies_hz'], data['modal_masses_kg'], data['mount_shapes'],
                   data['force_channels'], S, data['probe_names'])
 
 
-def _float(path, text: str, where: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise InputFileError(path, f'{where}: expected a number, got {text!r}') from None
-
-
 def _read_csv(path: Path) -> ModalBasis:
-    try:
-        with open(path, newline='') as fh:
-            lines = [(i + 1, ln) for i, ln in enumerate(fh)
-                     if ln.strip() and not ln.lstrip().startswith('#')]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(path, f'cannot read CSV ({exc})') from None
-    if not lines:
-        raise InputFileError(path, 'no header line (kind,name,component,modes...)')
-    rows = list(csv.reader([ln for _, ln in lines]))
-    header = [h.strip() for h in rows[0]]
-    if header[:3] != ['kind', 'name', 'component']:
-        raise InputFileError(path, f'header must start with kind,name,component; got '
-                                   f'{header[:3]}')
+    header, records = read_csv_records(path, ('kind', 'name', 'component'))
     K = len(header) - 3
     if K == 0:
         raise InputFileError(path, 'no mode columns after kind,name,component')
     scalars, mounts, stresses, probes = {}, {}, {}, []
-    for (lineno, _), row in zip(lines[1:], rows[1:]):
-        row = [r.strip() for r in row]
-        if len(row) != len(header):
-            raise InputFileError(path, f'line {lineno}: expected {len(header)} fields, '
-                                       f'got {len(row)}')
+    for lineno, row in records:
         kind, name, comp = row[:3]
         if kind not in _KINDS:
             raise InputFileError(path, f'line {lineno}: kind must be one of '
                                        f'{", ".join(_KINDS)}, got {kind!r}')
-        vals = [_float(path, v, f'line {lineno} column {header[3 + k]}')
+        vals = [parse_float(path, v, f'line {lineno} column {header[3 + k]}')
                 for k, v in enumerate(row[3:])]
         if kind in ('frequency_hz', 'modal_mass_kg'):
             if kind in scalars:
@@ -263,12 +228,4 @@ def read_modes(path) -> ModalBasis:
     InputFileError
         Missing, unreadable or malformed file (the message names the line, row kind or array).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, 'no such modes file')
-    suffix = path.suffix.lower()
-    if suffix == '.npz':
-        return _read_npz(path)
-    if suffix == '.csv':
-        return _read_csv(path)
-    raise InputFileError(path, 'expected a .csv or .npz modes file')
+    return read_by_suffix(path, 'modes', _read_npz, _read_csv)
