@@ -1,10 +1,12 @@
 """Nonlinear full car at 1 kHz: real-time factor, and against scipy's LSODA on the same
 equations at the same accuracy, side by side in one process (issue 17).
 
-Usage: ``.venv/bin/python bench/nonlinear.py [--duration 60] [--check 2] [--road-class D]``
+Usage: ``.venv/bin/python bench/nonlinear.py [--duration 60] [--check 2] [--road-class D]
+[--also A,C]``
 
 * ours: :class:`suspension_sim.vehicle.NonlinearVehicleStage` over ``--duration`` s of the
-  road (1000-sample blocks), wall time -> real-time factor;
+  road (1000-sample blocks, 60 km/h, seed 1), wall time -> real-time factor, for
+  ``--road-class`` and then each class of ``--also`` (in the same process);
 * the same equations ``x' = f(x, s)`` (:meth:`NonlinearModel.derivatives`, the road slope
   ``s`` constant between samples) by ``scipy.integrate.solve_ivp(method='LSODA')`` over the
   first ``--check`` s, at the loosest ``rtol`` of 1e-3 .. 1e-9 whose error against a tight
@@ -86,13 +88,23 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float, default=60.0)
     ap.add_argument('--check', type=float, default=2.0)
     ap.add_argument('--road-class', default='D')
+    ap.add_argument('--json', action='store_true', help='accepted for bench/report.py')
+    ap.add_argument('--also', default='',
+                    help='further road classes for the real-time factor, comma separated')
     a = ap.parse_args(argv)
     samples = _road(a.road_class, max(a.duration, a.check))
-    wall, X, stage = _ours(samples[:int(round(a.duration * 1000)) + 1])
-    rt = a.duration / wall
-    print(f'ours: {a.duration:g} s of class {a.road_class} at 60 km/h in {wall:.3f} s: '
-          f'{rt:.1f}x real time; {stage.nonlinear_report()["events"]} events, off road '
-          f'{stage.nonlinear_report()["tyre_off_road_fraction"]}')
+    factors = {}
+    for cls in [a.road_class] + [c for c in a.also.split(',') if c]:
+        road = samples if cls == a.road_class else _road(cls, a.duration)
+        w, _, st = _ours(road[:int(round(a.duration * 1000)) + 1])
+        rep = st.nonlinear_report()
+        factors[cls] = a.duration / w
+        off = {k: round(v, 4) for k, v in rep['tyre_off_road_fraction'].items()}
+        print(f'ours: {a.duration:g} s of class {cls} at 60 km/h in {w:.3f} s: '
+              f'{factors[cls]:.1f}x real time; {rep["events"]} events, off road {off}')
+        if cls == a.road_class:
+            wall, stage = w, st
+    rt = factors[a.road_class]
     n = int(round(a.check * 1000)) + 1
     t, Z = samples[:n, 0], samples[:n, 1:5]
     model = stage.model
@@ -116,7 +128,8 @@ def main(argv=None) -> int:
         print('LSODA did not reach our accuracy; ratio at its tightest setting tried')
     ratio = chosen[1] / w_c
     print(f'ratio LSODA / ours at the same accuracy: {ratio:.1f}x (LSODA rtol {chosen[0]:g})')
-    print(json.dumps({'real_time_factor': rt, 'duration_s': a.duration, 'wall_s': wall,
+    print(json.dumps({'real_time_factor': rt, 'real_time_factors': factors,
+                      'duration_s': a.duration, 'wall_s': wall,
                       'check_s': a.check, 'ours_check_wall_s': w_c, 'ours_error': e_ours,
                       'lsoda_rtol': chosen[0], 'lsoda_wall_s': chosen[1],
                       'lsoda_error': chosen[2], 'ratio_vs_lsoda': ratio}))

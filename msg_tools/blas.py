@@ -6,6 +6,8 @@ makes the pool, Dask workers and the calling process give identical tables on an
 (the models' build rounds differently with many BLAS threads). Runs, nodes and replays keep
 the process's own setting (``OPENBLAS_NUM_THREADS``): the same setting rounds alike, so a
 replay still reproduces its live run bit for bit (docs/performance.md, "suspension_sim").
+The one exception: the nonlinear vehicle's simulator (``suspension_sim.nonlinear``) enters it
+around each block (its products are small; docs/vehicle.md, "Nonlinear vehicle").
 
 numpy and scipy each ship their own OpenBLAS build; scipy's is loaded only when ``scipy.linalg``
 (or a module using it) is first imported. ``threadpoolctl.threadpool_limits`` limits the

@@ -28,10 +28,12 @@ elevation linear between samples, its slope ``s`` constant) plus the remainder l
 between samples (exponential trapezoidal rule, implicit): solved for a whole window of
 samples at once by waveform relaxation (scan, evaluate ``g`` vectorised, rescan until the
 states change by less than ``rtol``). Regime changes (lift-off, touch-down, stop contact)
-are located inside the step (secant on the exactly affine switching function along an
-RK4 solution of the regime's affine ODE with the remainder held) and the step is finished
-in the new regime. Block-invariant (the discrete solution does not depend on the windows),
-explicit JSON state. docs/vehicle.md, "Nonlinear vehicle".
+are located inside the step (the regime's affine ODE with the remainder held, solved exactly
+as its Taylor series: the exactly affine switching functions become polynomials in time,
+whose first root is found by Newton's method) and the step is finished in the new regime;
+the window is cut a few samples past the change and the next one starts after the step.
+Block-invariant (the discrete solution does not depend on the windows), explicit JSON
+state. docs/vehicle.md, "Nonlinear vehicle".
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
+from msg_tools.blas import one_blas_thread
 from msg_tools.errors import ModelError, ParameterError, StateError
 
 from .bondgraph import C, I, IField, One, R, Se, Sf, TF, Zero
@@ -322,6 +325,8 @@ class _Regime:
         Mx[n + ms:n + ms + n, n + ms + n:] = np.eye(n)
         E = scipy.linalg.expm(Mx)
         self.A, self.B, self.c = A, B, c
+        self.dt = dt
+        self.taylor = _taylor_matrices(A, dt, model.state_units)
         self.PhiT = np.ascontiguousarray(E[:n, :n].T)
         self.GsT = np.ascontiguousarray(E[:n, n:n + ms].T)
         G1 = E[:n, n + ms:n + ms + n]
@@ -372,6 +377,18 @@ class _Regime:
     def affine_rate(self, X, S):
         return X @ self.A.T + S @ self.B.T + self.c
 
+    def series(self, x, b, span):
+        """``(U, span)``: the Taylor coefficient vectors of ``y' = A y + b`` from ``x`` over
+        ``span <= dt`` (:func:`_taylor`), from the matrices made once for the regime.
+        """
+        if self.taylor is None:
+            return _taylor(self.A, x, b, span)
+        P, k = self.taylor
+        U = (P @ (self.A @ x + b)).reshape(k.size, -1)
+        if span != self.dt:
+            U *= ((span / self.dt) ** k)[:, None]
+        return U, span
+
 
 class NonlinearSimulator:
     """Streaming simulation of a :class:`NonlinearVehicle` driven by road elevations.
@@ -391,6 +408,8 @@ class NonlinearSimulator:
     MAX_WINDOW = 256
     EVENT_LOG = 1000
     MAX_ITER = 12
+    #: samples kept past a regime change seen in an iterate (it may move by a sample or two)
+    EVENT_MARGIN = 4
 
     def __init__(self, vehicle: NonlinearVehicle, dt: float, rtol: float = 1e-9):
         self.v = vehicle
@@ -398,6 +417,10 @@ class NonlinearSimulator:
         self.dt = float(dt)
         self.rtol = float(rtol)
         self._regimes = {}
+        self._dfuncs = {}
+        self._gridp = {}
+        #: bracketing grid of an event piece (fractions of its span)
+        self._grid = np.linspace(0.0, 1.0, 33)
         self._sw = switch_affine(self.m)
         self._switch_tables()
         n = self.m.n_states
@@ -417,6 +440,7 @@ class NonlinearSimulator:
         self.events = 0
         self.k = -1            # index of the last sample
         self._r_prev = None    # (regime, remainder at the sample before the last)
+        self._r_last = None    # (regime, remainder at the last sample)
         #: the last EVENT_LOG events: (time s, switching site index, new regime)
         self.event_log = []
         self.trace = None      # a list to record (window start, iteration, change / tol)
@@ -485,6 +509,8 @@ class NonlinearSimulator:
                 'events': int(self.events), 'k': int(self.k),
                 'r_prev': None if self._r_prev is None else
                 [list(self._r_prev[0]), self._r_prev[1].tolist()],
+                'r_last': None if self._r_last is None else
+                [list(self._r_last[0]), self._r_last[1].tolist()],
                 'event_log': [list(e) for e in self.event_log]}
 
     def set_state(self, state: dict) -> None:
@@ -496,7 +522,7 @@ class NonlinearSimulator:
             raise StateError(f'nonlinear simulator state has dt={state["dt"]} s, expected '
                              f'{self.dt} s')
         if state['x'] is None:
-            self.x = self.z = self.regime = self._r_prev = None
+            self.x = self.z = self.regime = self._r_prev = self._r_last = None
             self.k = -1
             return
         x = np.asarray(state['x'], dtype=float)
@@ -511,6 +537,9 @@ class NonlinearSimulator:
         rp = state['r_prev']
         self._r_prev = None if rp is None else (tuple(int(v) for v in rp[0]),
                                                 np.asarray(rp[1], dtype=float))
+        rl = state.get('r_last')          # absent in states written before it was kept
+        self._r_last = None if rl is None else (tuple(int(v) for v in rl[0]),
+                                                np.asarray(rl[1], dtype=float))
 
     # -- stepping ----------------------------------------------------------------------------
     def _remainder(self, X, S, d):
@@ -520,7 +549,16 @@ class NonlinearSimulator:
     def step_block(self, Z):
         """Advance over elevation samples ``Z`` (k, n_c) [m]; returns ``(X, D, R)``: states,
         derivatives ``x'`` (with the backward slope) and regimes at those samples.
+
+        Runs with one BLAS thread (:func:`msg_tools.blas.one_blas_thread`, restored on
+        return): the products here are small (at most 256 x 18), and on a loaded machine
+        OpenBLAS' threads made them up to 10x slower; the same setting in every process also
+        rounds alike (a replay reproduces its live run).
         """
+        with one_blas_thread():
+            return self._step_block(Z)
+
+    def _step_block(self, Z):
         Z = np.asarray(Z, dtype=float)
         k = Z.shape[0]
         n = self.m.n_states
@@ -555,7 +593,9 @@ class NonlinearSimulator:
     def _window(self, Z, S, X, D, RG, i0, i1):
         """Samples ``i0 .. i1-1`` (step ``j``: from sample ``j-1`` to ``j``) by waveform
         relaxation in the current regime; stops before the first regime change, handles that
-        step's event, returns the next sample index.
+        step's event, returns the next sample index. Once an iterate shows a regime change,
+        the window is cut a few samples past it (the solution before it does not depend on
+        the samples after it).
         """
         d = self._disc(self.regime)
         x0 = self.x
@@ -563,7 +603,10 @@ class NonlinearSimulator:
         Sw = S[i0:i1]
         s_one = np.hstack([Sw, np.ones((L, 1))])
         base = s_one @ d.GsT
-        r0, _ = self._remainder(x0[None], Sw[:1], d)
+        if self._r_last is not None and self._r_last[0] == self.regime:
+            r0 = self._r_last[1][None]          # the remainder at x0, from the last step
+        else:
+            r0, _ = self._remainder(x0[None], Sw[:1], d)
         # first guess: the remainder extrapolated along its last step (same regime)
         if self._r_prev is not None and self._r_prev[0] == self.regime:
             slope = r0[0] - self._r_prev[1]
@@ -573,14 +616,20 @@ class NonlinearSimulator:
         Xw = None
         good = L
         last = 0.0
+        code = np.array(self.regime, dtype=np.int8)
         for it in range(self.MAX_ITER):
             Rstart = np.vstack([r0, Rs[:-1]])
-            drive = base + Rstart @ d.G0T + Rs @ d.G1T
+            drive = base[:L] + Rstart @ d.G0T + Rs @ d.G1T
             Xn = d.scan(x0, drive)
-            reg = self.regimes_of(Xn, Sw)
-            change = np.flatnonzero((reg != np.array(self.regime, dtype=np.int8)).any(axis=1))
+            reg = self.regimes_of(Xn, Sw[:L])
+            change = np.flatnonzero((reg != code).any(axis=1))
             good = int(change[0]) if change.size else L
-            Rn, Dn = self._remainder(Xn, Sw, d)
+            if good + self.EVENT_MARGIN < L:
+                L = good + self.EVENT_MARGIN
+                Xn = Xn[:L]
+                if Xw is not None:
+                    Xw = Xw[:L]
+            Rn, Dn = self._remainder(Xn, Sw[:L], d)
             if Xw is not None:
                 g = max(good, 1)
                 # per state: rtol times the largest magnitude of the states of its unit
@@ -611,8 +660,9 @@ class NonlinearSimulator:
             RG[i0:i0 + good] = self.regime
             self.x = Xn[good - 1].copy()
             self._r_prev = (self.regime, (r0[0] if good == 1 else Rn[good - 2]).copy())
+            self._r_last = (self.regime, Rn[good - 1].copy())
         if good == L:
-            return i1
+            return i0 + L
         j = i0 + good                 # the step into sample j holds the event
         r_start = r0[0] if good == 0 else Rn[good - 1]
         x = self._event_step(self.x, S[j], r_start, self._k0 + j - 1)
@@ -620,75 +670,206 @@ class NonlinearSimulator:
         # exact in both regime models): its last step still extrapolates
         self._r_prev = (self.regime, np.array(r_start, dtype=float))
         D[j] = self.m.derivatives(x[None], S[j:j + 1])[0]
+        # the remainder at the new state (the next window's start) from these derivatives
+        self._r_last = (self.regime,
+                        D[j] - self._disc(self.regime).affine_rate(x[None], S[j:j + 1])[0])
         X[j] = x
         RG[j] = self.regime
         self.x = x
         return j + 1
 
     def _event_step(self, x, s, g, k_start):
-        """One step with regime changes inside: RK4 on each regime's affine ODE, the
-        remainder ``g`` held, each change located by secant on its switching function.
+        """One step with regime changes inside: each regime's affine ODE ``y' = A y + b``
+        (``b = B s + c + g``, the remainder ``g`` held at its step-start value) solved
+        exactly as its Taylor series ``y(t) = x + sum_k t^k / k! A^(k-1) (A x + b)``
+        (summed to rounding); the switching functions, exactly affine in the states, are
+        then polynomials in ``t``: the first crossing is bracketed on a grid and refined by
+        Newton's method to 1e-13 of the step, the regime switched there and the rest of the
+        step solved in the new regime (again checked for crossings).
         """
         t, h = 0.0, self.dt
-        regime = list(self.regime)
-        s2 = s[None]
-        for _ in range(16):
-            d = self._disc(tuple(regime))
-            const = d.B @ s + d.c + g
-            rate = (lambda y, A=d.A, const=const: A @ y + const)
-            n_sub = 4
-            dt_sub = (h - t) / n_sub
-            crossed = None
-            y = x
-            for _ in range(n_sub):
-                y_new = _rk4(rate, y, dt_sub)
-                v_new = self.switch_values(y_new[None], s2)[0]
-                dist = self._distance(v_new, regime)
-                if (dist < 0).any():
-                    crossed = (y, dt_sub)
-                    break
-                y = y_new
-                t += dt_sub
-            if crossed is None:
-                x = y
+        regime = tuple(self.regime)
+        Ax, Au, c0 = self._swt[:3]
+        vs = s @ Au + c0
+        for _ in range(64):
+            if h - t <= 1e-13 * h:
                 break
-            y0, span = crossed
-            lo, hi = 0.0, span
-            v0 = self.switch_values(y0[None], s2)[0]
-            d_lo = self._distance(v0, regime)
-            d_hi = dist
-            for _ in range(60):
-                jj = int(np.argmin(d_hi))
-                a, b = d_lo[jj], d_hi[jj]
-                tau = lo + (hi - lo) * a / (a - b) if a > b else 0.5 * (lo + hi)
-                tau = min(max(tau, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
-                ym = _rk4(rate, y0, tau)
-                vm = self.switch_values(ym[None], s2)[0]
-                dm = self._distance(vm, regime)
-                if (dm < 0).any():
-                    hi, d_hi = tau, dm
-                else:
-                    lo, d_lo = tau, dm
-                if hi - lo < 1e-12 * self.dt:
-                    break
-            x = _rk4(rate, y0, hi)
-            t += hi
-            new = [int(r) for r in self.regimes_of(x[None], s2)[0]]
+            d = self._disc(regime)
+            U, span = d.series(x, d.B @ s + d.c + g, h - t)
+            v0 = x @ Ax + vs
+            hit = self._first_crossing(v0, U @ Ax, regime)
+            if hit is None:
+                x = x + U.sum(axis=0)
+                t += span
+                continue
+            sig, site, code = hit
+            x = x + _powers(sig, U.shape[0]) @ U
+            t = min(t + sig * span, h)
+            new = [int(r) for r in self.regimes_of(x[None], s[None])[0]]
+            if tuple(new) == regime:
+                new[site] = code              # rounding: the site is at its boundary
             for j in range(len(new)):
                 if new[j] != regime[j]:
-                    self.event_log.append(((k_start + t / self.dt) * self.dt, j, new[j]))
+                    self.event_log.append(((k_start + t / h) * h, j, int(new[j])))
             del self.event_log[:-self.EVENT_LOG]
-            regime = new
+            regime = tuple(int(r) for r in new)
             self.events += 1
-            if t >= h * (1 - 1e-12):
-                break
-        self.regime = tuple(regime)
+        self.regime = regime
         return x
 
+    def _first_crossing(self, v0, Cv, regime):
+        """First ``sigma`` in (0, 1] where a switching distance of ``regime`` turns negative
+        along ``v(sigma) = v0 + sum_k sigma^k Cv[k-1]``: ``(sigma, site, new code)`` just past
+        the crossing, or None. Each distance is affine in ``v``: ``a v + b``.
+        """
+        funcs = self._distance_funcs(regime)
+        a, b, site, code = funcs
+        grid = self._grid_powers(Cv.shape[0])
+        V = v0[None, site] + grid @ Cv[:, site]              # (n_grid + 1, n_funcs)
+        dist = a * V + b
+        # a distance already (rounding-)negative at the start is not a crossing
+        neg = (dist[1:] < 0.0) & (dist[0] >= 0.0)
+        if not neg.any():
+            return None
+        first = int(np.argmax(neg.any(axis=1)))              # grid interval with a crossing
+        lo0, hi0 = self._grid[first], self._grid[first + 1]
+        best = None
+        for f in np.flatnonzero(neg[first]):
+            coef = a[f] * Cv[:, site[f]]
+            p0 = a[f] * v0[site[f]] + b[f]
+            sig = _poly_root(p0, coef, lo0, hi0)
+            if best is None or sig < best[0]:
+                best = (sig, int(site[f]), int(code[f]))
+        return best
 
-def _rk4(rate, y, h):
-    k1 = rate(y)
-    k2 = rate(y + 0.5 * h * k1)
-    k3 = rate(y + 0.5 * h * k2)
-    k4 = rate(y + h * k3)
-    return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    def _distance_funcs(self, regime):
+        """The switching distances of ``regime`` as affine functions ``a v + b`` of the
+        switching values: ``(a, b, site, new code)`` arrays (a stop free of both stops has
+        two; infinite gaps none).
+        """
+        hit = self._dfuncs.get(regime)
+        if hit is not None:
+            return hit
+        tyre, bump, reb = self._swt[3:]
+        rows = []
+        for j, r in enumerate(regime):
+            if tyre[j]:
+                rows.append((1.0, 0.0, j, 0) if r == 1 else (-1.0, 0.0, j, 1))
+            elif r == 1:
+                rows.append((-1.0, -bump[j], j, 0))
+            elif r == 2:
+                rows.append((1.0, -reb[j], j, 0))
+            else:
+                if np.isfinite(bump[j]):
+                    rows.append((1.0, bump[j], j, 1))
+                if np.isfinite(reb[j]):
+                    rows.append((-1.0, reb[j], j, 2))
+        a, b, site, code = (np.array([r[i] for r in rows]) for i in range(4))
+        hit = self._dfuncs[regime] = (a, b, site.astype(int), code.astype(int))
+        return hit
+
+    def _grid_powers(self, K):
+        """``grid ** k`` (n_grid + 1, K) for k = 1..K on the bracketing grid."""
+        hit = self._gridp.get(K)
+        if hit is None:
+            hit = self._gridp[K] = self._grid[:, None] ** np.arange(1, K + 1)[None, :]
+        return hit
+
+
+#: Taylor terms kept until a term is below this fraction of the state (component-wise).
+_TAYLOR_TOL = 1e-17
+_TAYLOR_MAX = 30
+
+
+def _taylor(A, x, b, span):
+    """Coefficient vectors ``U[k-1] = span^k / k! A^(k-1) (A x + b)`` (K, n) of the exact
+    solution ``y(sigma span) = x + sum_k sigma^k U[k-1]`` of ``y' = A y + b``, and the span
+    covered (halved until the series converges within ``_TAYLOR_MAX`` terms).
+    """
+    r = A @ x + b
+    while True:
+        u = r * span
+        terms = [u]
+        ref = np.abs(x) + np.abs(u)
+        ok = False
+        for k in range(2, _TAYLOR_MAX + 1):
+            u = (A @ u) * (span / k)
+            terms.append(u)
+            if np.all(np.abs(u) <= _TAYLOR_TOL * ref):
+                ok = True
+                break
+        if ok:
+            return np.array(terms), span
+        span *= 0.5
+
+
+def _taylor_matrices(A, dt, units):
+    """``(P, k)``: ``P`` (K n, n) stacks ``dt^k / k! A^(k-1)`` for k = 1..K, so that
+    ``U = (P r).reshape(K, n)`` are the coefficient vectors of :func:`_taylor` over ``dt``
+    for ``r = A x + b``; K is where the terms, in the states' scales (1e-3 m or rad, 1 for
+    momenta), fall below ``_TAYLOR_TOL`` of the first. None when 30 terms do not reach it
+    (:func:`_taylor` then halves the span).
+    """
+    n = A.shape[0]
+    sc = np.array([1e-3 if u in ('m', 'rad') else 1.0 for u in units])
+    rel = sc[None, :] / sc[:, None]
+    P = np.eye(n) * dt
+    out = [P]
+    for k in range(2, _TAYLOR_MAX + 1):
+        P = (P @ A) * (dt / k)
+        out.append(P)
+        if np.abs(P * rel).max() <= _TAYLOR_TOL * dt:
+            return np.vstack(out), np.arange(1, k + 1)
+    return None
+
+
+def _powers(sig, K):
+    return sig ** np.arange(1, K + 1)
+
+
+def _poly_root(p0, coef, lo, hi, tol=1e-13):
+    """Root of ``p(s) = p0 + sum_k coef[k-1] s^k`` in ``[lo, hi]`` (``p(lo) >= 0 > p(hi)``):
+    Newton's method kept inside the bracket (bisection when it leaves it) until the bracket
+    is narrower than ``tol``; returns its upper end, just past the root (``p < 0``). Scalar
+    Horner evaluation in Python floats (about ten coefficients).
+    """
+    c = [float(v) for v in coef[::-1]]          # highest power first
+    p0 = float(p0)
+
+    def p(v):
+        acc = 0.0
+        for ck in c:
+            acc = acc * v + ck
+        return p0 + acc * v
+
+    def dp(v):
+        acc, K = 0.0, len(c)
+        for i, ck in enumerate(c):
+            acc = acc * v + (K - i) * ck
+        return acc
+
+    s = hi
+    val = p(s)
+    for _ in range(200):
+        if val < 0.0:
+            hi = s
+        else:
+            lo = s
+        if hi - lo <= tol:
+            break
+        d = dp(s)
+        nxt = s - val / d if d != 0.0 else lo - 1.0
+        if not lo < nxt < hi:
+            nxt = 0.5 * (lo + hi)
+        elif abs(nxt - s) < 0.25 * tol:
+            # Newton has converged: close the bracket on both sides of its root
+            for probe in (nxt - 0.4 * tol, nxt + 0.4 * tol):
+                if lo < probe < hi:
+                    if p(probe) < 0.0:
+                        hi = probe
+                    else:
+                        lo = probe
+            nxt = 0.5 * (lo + hi)
+        s = nxt
+        val = p(s)
+    return hi

@@ -29,6 +29,7 @@ stop engaged or not); :meth:`NonlinearModel.affine` gives each regime's exact af
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -138,6 +139,17 @@ class StateModulus:
     def value(self, ctx):
         return self.coef * ctx.col(self.state)
 
+    @staticmethod
+    def batch_matrix(laws):
+        """``(state names, coefficients)`` of many laws, for :meth:`batch`."""
+        return tuple(law.state for law in laws), np.array([law.coef for law in laws])
+
+    @staticmethod
+    def batch(laws, ctx, Mg):
+        """``value`` of many laws at once, (k, len(laws)) (every state in the model)."""
+        names, coef = Mg
+        return ctx.X[:, [ctx.index[n] for n in names]] * coef
+
 
 @dataclass(frozen=True)
 class EulerRateLaw:
@@ -183,6 +195,20 @@ class MGY(GY):
 
 
 # -- one-port laws -------------------------------------------------------------------------
+@functools.lru_cache(maxsize=256)
+def _law_arrays(laws, fields):
+    """Parameters ``fields`` of the (frozen, hashable) ``laws`` as arrays, made once per set
+    (``table_q``: whether the law has a table).
+    """
+    out = []
+    for f in fields:
+        if f == 'table_q':
+            out.append(np.array([law.table_q is not None for law in laws]))
+        else:
+            out.append(np.array([float(getattr(law, f)) for law in laws]))
+    return tuple(out)
+
+
 def _table(x, y, what):
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -234,10 +260,11 @@ class OneSidedLaw:
     @staticmethod
     def batch_effort(laws, Q, F):
         """``effort`` of many contacts at once: ``Q``, ``F`` (k, S) (``F`` None: no damping)."""
-        e = np.array([law.preload for law in laws]) + Q * np.array([law.stiffness
-                                                                    for law in laws])
+        fields = ('preload', 'stiffness', 'damping')
+        preload, stiffness, damping = _law_arrays(tuple(laws), fields)
+        e = preload + Q * stiffness
         if F is not None:
-            e += F * np.array([law.damping for law in laws])
+            e += F * damping
         return np.maximum(e, 0.0, out=e)
 
     def regime(self, q, f):
@@ -302,10 +329,21 @@ class SpringLaw:
 
     @staticmethod
     def batch_effort(laws, Q, F):
-        """``effort`` of many springs at once (``Q`` (k, S)); tables per spring."""
-        out = np.empty(Q.shape)
-        for j, law in enumerate(laws):
-            out[:, j] = law.effort(Q[:, j])
+        """``effort`` of many springs at once (``Q`` (k, S)): the linear ones as one array
+        expression (the same operations as :meth:`effort`), tables per spring.
+        """
+        laws = tuple(laws)
+        F0, k, bump, reb, ks, tabled = _law_arrays(
+            laws, ('preload', 'stiffness', 'bump_gap', 'rebound_gap', 'stop_stiffness',
+                   'table_q'))
+        out = -F0 + k * Q
+        stops = ks > 0
+        if stops.any():
+            Qs = Q[:, stops]
+            out[:, stops] = out[:, stops] + ks[stops] * (np.minimum(Qs + bump[stops], 0.0)
+                                                         + np.maximum(Qs - reb[stops], 0.0))
+        for j in np.flatnonzero(tabled):
+            out[:, j] = laws[j].effort(Q[:, j])
         return out
 
     def regime(self, q, f=None):
