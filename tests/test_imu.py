@@ -344,5 +344,9 @@ def test_replay_cli_imu_topic_json_is_a_replay_summary(acceptance, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc['from'] == 'imu' and doc['imu']['samples_in'] == acceptance['n_imu']
     assert set(acceptance['ref'].summary) <= set(doc['summary'])
+    assert main([a for a in args if a != '--json']) == 0       # the text summary
+    text = capsys.readouterr().out
+    assert f"replay from imu_topic {src['topic']}" in text
+    assert f"IMU: {acceptance['n_imu']} samples" in text
     assert main(['replay', '--imu-csv', str(src['bag'] / 'nothing.csv'), '--no-progress']) == 2
     assert 'nothing.csv' in capsys.readouterr().err

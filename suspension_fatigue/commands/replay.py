@@ -93,6 +93,20 @@ def run(args) -> int:
     if live.exists() and not args.overrides and not args.location and args.params is None:
         live_summary = json.loads(live.read_text())['summary']
         doc['matches_live_run'] = _same_damage(live_summary, summary)
+    lines = [f"  location {params['mount_force'].get('location')}, parameters from "
+             f"{args.params or 'the bag (params.yaml)'}"
+             f"{', with ' + ' '.join(overrides) if overrides else ''}"]
+    if 'matches_live_run' in doc:
+        lines.append(f"  identical to the live run: {'yes' if doc['matches_live_run'] else 'no'}")
+    return _emit(args, doc, result, params, plot_dir,
+                 f'replay from {args.start}: {sim:g} s in {wall:.2f} s', lines)
+
+
+def _emit(args, doc: dict, result, params, plot_dir, headline: str, lines) -> int:
+    """The outputs every replay shares: the report plots (``--plot``), then ``--json`` or the
+    summary text with ``headline`` and the replay's own ``lines``; returns the exit code 0.
+    """
+    summary = result.summary
     if args.plot is not None:
         from suspension_fatigue.report import write_report_from_blocks
         with plot_dir as staging:
@@ -102,12 +116,9 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(doc, default=_json_default))
     else:
-        print(format_summary(summary, f'replay from {args.start}: {sim:g} s in {wall:.2f} s'))
-        print(f"  location {params['mount_force'].get('location')}, parameters from "
-              f"{args.params or 'the bag (params.yaml)'}"
-              f"{', with ' + ' '.join(overrides) if overrides else ''}")
-        if 'matches_live_run' in doc:
-            print(f"  identical to the live run: {'yes' if doc['matches_live_run'] else 'no'}")
+        print(format_summary(summary, headline))
+        for line in lines:
+            print(line)
         for p in doc.get('plots', []):
             print(f'  plot: {p}')
     return 0
@@ -155,28 +166,17 @@ def _run_imu(args, overrides) -> int:
     doc = {'summary': summary, 'from': 'imu', 'bag': str(source),
            'parameters': params.as_tree(), 'wall_time_s': wall,
            'real_time_factor_achieved': sim / wall if wall > 0 else None, 'imu': report}
-    if args.plot is not None:
-        from suspension_fatigue.report import write_report_from_blocks
-        with plot_dir as staging:
-            paths = write_report_from_blocks(result.blocks, summary, staging, params)
-            final = plot_dir.commit()
-        doc['plots'] = [str(final / Path(p).relative_to(staging)) for p in paths]
-    if args.json:
-        print(json.dumps(doc, default=_json_default))
-    else:
-        print(format_summary(summary, f'replay from {start}: {sim:g} s in {wall:.2f} s'))
-        print(f"  location {params['mount_force'].get('location')}, IMU at "
-              f"{list(params['imu_motion']['imu_position'])} m, parameters from "
-              f"{params_path or 'the packaged params file'}"
-              f"{', with ' + ' '.join(overrides) if overrides else ''}")
-        print(f"  IMU: {report['samples_in']} samples at {report['imu_rate_hz']:.6g} Hz, "
-              f"{report['gaps']} gap(s), {report['dropped_nonfinite']} non-finite and "
-              f"{report['dropped_out_of_order']} out-of-order sample(s) dropped, gravity "
-              f"reference {report['gravity_reference']}, bias {report['bias_m_s2']} m/s^2"
-              f"{'' if report['at_rest'] else ' (WARN: not at rest in the bias window)'}")
-        for p in doc.get('plots', []):
-            print(f'  plot: {p}')
-    return 0
+    lines = [f"  location {params['mount_force'].get('location')}, IMU at "
+             f"{list(params['imu_motion']['imu_position'])} m, parameters from "
+             f"{params_path or 'the packaged params file'}"
+             f"{', with ' + ' '.join(overrides) if overrides else ''}",
+             f"  IMU: {report['samples_in']} samples at {report['imu_rate_hz']:.6g} Hz, "
+             f"{report['gaps']} gap(s), {report['dropped_nonfinite']} non-finite and "
+             f"{report['dropped_out_of_order']} out-of-order sample(s) dropped, gravity "
+             f"reference {report['gravity_reference']}, bias {report['bias_m_s2']} m/s^2"
+             f"{'' if report['at_rest'] else ' (WARN: not at rest in the bias window)'}"]
+    return _emit(args, doc, result, params, plot_dir,
+                 f'replay from {start}: {sim:g} s in {wall:.2f} s', lines)
 
 
 def _same_damage(a: dict, b: dict) -> bool:
