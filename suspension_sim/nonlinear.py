@@ -474,6 +474,7 @@ class NonlinearSimulator:
                 Ax[qi, j] = 1.0
                 bump[j], reb[j] = law.bump_gap, law.rebound_gap
         self._swt = (Ax, Au, c, tyre, bump, reb)
+        self._all_tyres = bool(tyre.all())
 
     def switch_values(self, X, S):
         """Switching functions (k, n_sw): contact force before clipping, stop clearances."""
@@ -486,6 +487,8 @@ class NonlinearSimulator:
         """
         V = self.switch_values(X, S)
         tyre, bump, reb = self._swt[3:]
+        if self._all_tyres:
+            return (V > 0.0).astype(np.int8)
         stop = np.where(V < -bump, 1, np.where(V > reb, 2, 0))
         return np.where(tyre, V > 0.0, stop).astype(np.int8)
 

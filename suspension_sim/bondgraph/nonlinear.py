@@ -81,6 +81,16 @@ class _Ctx:
             hit = self._memo[key] = (-st, ct * sp, ct * cp)
         return hit
 
+    def vertical_matrix(self, theta, phi):
+        """:meth:`vertical` as one array (k, 3), made once."""
+        key = ('G', theta, phi)
+        hit = self._memo.get(key)
+        if hit is None:
+            hit = np.empty((self.X.shape[0], 3))
+            hit[:, 0], hit[:, 1], hit[:, 2] = self.vertical(theta, phi)
+            self._memo[key] = hit
+        return hit
+
 
 @dataclass(frozen=True)
 class BodyFrameModulus:
@@ -121,11 +131,7 @@ class BodyFrameModulus:
     @staticmethod
     def batch(laws, ctx, Mg):
         """``value`` of many laws sharing the angle states, (k, len(laws))."""
-        k = ctx.X.shape[0]
-        g = np.empty((k, 3))
-        gx, gy, gz = ctx.vertical(laws[0].theta, laws[0].phi)
-        g[:, 0], g[:, 1], g[:, 2] = gx, gy, gz
-        return g @ Mg
+        return ctx.vertical_matrix(laws[0].theta, laws[0].phi) @ Mg
 
 
 @dataclass(frozen=True)
@@ -166,6 +172,23 @@ class EulerRateLaw:
     @property
     def value0(self) -> float:
         return 1.0 if (self.angle, self.axis) in (('theta', 1), ('phi', 0)) else 0.0
+
+    @staticmethod
+    def batch_rates(ctx, theta, phi, w, rates, D):
+        """The Euler angle rates ``D[:, i]`` of ``rates`` ``(i, angle, (cx, cy, cz))`` (the
+        columns of ``w_x, w_y, w_z`` in ``w``), sharing ``theta``/``phi``: the same operations
+        as summing :meth:`value` times the rates (the zero terms dropped).
+        """
+        cp, sp = ctx.trig(phi) if phi else (1.0, 0.0)
+        tt = None
+        for i, angle, (cx, cy, cz) in rates:
+            if angle == 'theta':
+                D[:, i] = cp * w[:, cy] - sp * w[:, cz]
+                continue
+            if tt is None:
+                ct, st = ctx.trig(theta) if theta else (1.0, 0.0)
+                tt = st / ct
+            D[:, i] = w[:, cx] + (sp * tt) * w[:, cy] + (cp * tt) * w[:, cz]
 
     def value(self, ctx):
         cp, sp = ctx.trig(self.phi) if self.phi else (1.0, 0.0)
@@ -258,10 +281,18 @@ class OneSidedLaw:
         return np.maximum(self.unclipped(q, f), 0.0)
 
     @staticmethod
-    def batch_effort(laws, Q, F):
-        """``effort`` of many contacts at once: ``Q``, ``F`` (k, S) (``F`` None: no damping)."""
-        fields = ('preload', 'stiffness', 'damping')
-        preload, stiffness, damping = _law_arrays(tuple(laws), fields)
+    def batch_arrays(laws):
+        """The parameters :meth:`batch_effort` reads, as arrays (made once per set)."""
+        return _law_arrays(tuple(laws), ('preload', 'stiffness', 'damping'))
+
+    @staticmethod
+    def batch_effort(laws, Q, F, arrays=None):
+        """``effort`` of many contacts at once: ``Q``, ``F`` (k, S) (``F`` None: no damping);
+        ``arrays``: :meth:`batch_arrays` of ``laws`` (made here when None).
+        """
+        if arrays is None:
+            arrays = OneSidedLaw.batch_arrays(laws)
+        preload, stiffness, damping = arrays
         e = preload + Q * stiffness
         if F is not None:
             e += F * damping
@@ -328,21 +359,34 @@ class SpringLaw:
         return e
 
     @staticmethod
-    def batch_effort(laws, Q, F):
-        """``effort`` of many springs at once (``Q`` (k, S)): the linear ones as one array
-        expression (the same operations as :meth:`effort`), tables per spring.
+    def batch_arrays(laws):
+        """The parameters :meth:`batch_effort` reads (made once per set): ``-F0``, ``k``,
+        the stopped springs' indices with their bump gaps, rebound gaps and stop
+        stiffnesses, the tabled springs' indices.
         """
         laws = tuple(laws)
         F0, k, bump, reb, ks, tabled = _law_arrays(
             laws, ('preload', 'stiffness', 'bump_gap', 'rebound_gap', 'stop_stiffness',
                    'table_q'))
-        out = -F0 + k * Q
-        stops = ks > 0
-        if stops.any():
+        stops = np.flatnonzero(ks > 0)
+        return (-F0, k, stops, bump[stops], reb[stops], ks[stops],
+                tuple(np.flatnonzero(tabled).tolist()))
+
+    @staticmethod
+    def batch_effort(laws, Q, F, arrays=None):
+        """``effort`` of many springs at once (``Q`` (k, S)): the linear ones as one array
+        expression (the same operations as :meth:`effort`), tables per spring; ``arrays``:
+        :meth:`batch_arrays` of ``laws`` (made here when None).
+        """
+        if arrays is None:
+            arrays = SpringLaw.batch_arrays(laws)
+        mF0, k, stops, bump, reb, ks, tabled = arrays
+        out = mF0 + k * Q
+        if stops.size:
             Qs = Q[:, stops]
-            out[:, stops] = out[:, stops] + ks[stops] * (np.minimum(Qs + bump[stops], 0.0)
-                                                         + np.maximum(Qs - reb[stops], 0.0))
-        for j in np.flatnonzero(tabled):
+            out[:, stops] = out[:, stops] + ks * (np.minimum(Qs + bump, 0.0)
+                                                  + np.maximum(Qs - reb, 0.0))
+        for j in tabled:
             out[:, j] = laws[j].effort(Q[:, j])
         return out
 
@@ -521,7 +565,9 @@ class NonlinearModel:
                 cols = None if no_flow else np.array([c for _, c in items])
                 states = None if no_state else np.array([s.state for s, _ in items])
                 batch = getattr(cls, 'batch_effort', None) if len(items) > 1 else None
-                plist.append((laws, rows, cols, states, batch, items))
+                arrays = cls.batch_arrays(laws) if batch is not None and hasattr(
+                    cls, 'batch_arrays') else None
+                plist.append((laws, rows, cols, states, batch, arrays, items))
             glist = []
             for key, items in groups.items():
                 laws = [it[0] for it in items]
@@ -530,18 +576,32 @@ class NonlinearModel:
                 glist.append((laws, np.array([it[1] for it in items]),
                               np.array([it[2] for it in items]),
                               np.array([law.value0 for law in laws]), Mg))
-            plan.append((Wx, Wu, nzn, Wn, W1, glist, plist))
+            # the affine part of the reads as one product with [X, U, 1]
+            plan.append((np.vstack([Wx, Wu, W1[None]]), nzn, Wn, glist, plist))
         return plan
+
+    @staticmethod
+    def _xu1(X, U):
+        """``[X, U, 1]`` (k, n + m + 1): the affine parts as one product each."""
+        n = X.shape[1]
+        XU1 = np.empty((X.shape[0], n + U.shape[1] + 1))
+        XU1[:, :n] = X
+        XU1[:, n:-1] = U
+        XU1[:, -1] = 1.0
+        return XU1
 
     def pseudo(self, X, U):
         """Pseudo-inputs ``n`` (k, n_pseudo) at states ``X`` (k, n) and inputs ``U`` (k, m)."""
+        return self._pseudo(X, self._xu1(X, U))
+
+    def _pseudo(self, X, XU1):
         if self._plan_cache is None:
             self._plan_cache = self._plan()
         k = X.shape[0]
         N = np.zeros((k, self._np))
         ctx = _Ctx(X, self.index)
-        for Wx, Wu, nzn, Wn, W1, groups, ports in self._plan_cache:
-            V = X @ Wx + U @ Wu + W1
+        for W, nzn, Wn, groups, ports in self._plan_cache:
+            V = XU1 @ W
             if nzn.size:
                 V += N[:, nzn] @ Wn
             for laws, rows, cols, v0, Mg in groups:
@@ -550,10 +610,12 @@ class NonlinearModel:
                 else:
                     mod = np.reshape(laws[0].value(ctx), (-1, 1))
                 N[:, rows] = (mod - v0) * V[:, cols]
-            for laws, rows, cols, states, batch, items in ports:
+            for laws, rows, cols, states, batch, arrays, items in ports:
                 if batch is not None:
-                    N[:, rows] = batch(laws, None if states is None else X[:, states],
-                                       None if cols is None else V[:, cols])
+                    Q = None if states is None else X[:, states]
+                    F = None if cols is None else V[:, cols]
+                    N[:, rows] = batch(laws, Q, F) if arrays is None else \
+                        batch(laws, Q, F, arrays)
                     continue
                 for s, c in items:
                     f = V[:, c] if c is not None else None
@@ -573,21 +635,49 @@ class NonlinearModel:
         """``x'`` (k, n) at states ``X`` (k, n) and inputs ``U`` (k, m) (SI units)."""
         X = np.atleast_2d(X)
         U = np.atleast_2d(U)
-        N, ctx = self.pseudo(X, U)
-        Wx, Wu, Wn = self._Ws
-        w = X @ Wx + U @ Wu + N @ Wn + self._W1s
-        need = self._need
-        D = np.empty(X.shape, dtype=float)
+        XU1 = self._xu1(X, U)
+        N, ctx = self._pseudo(X, XU1)
         if self._dcols is None:
-            have = np.flatnonzero(self._srow >= 0)
-            self._dcols = (have, np.array([need[r] for r in self._srow[have]]))
-        D[:, self._dcols[0]] = w[:, self._dcols[1]]
-        for i, terms in self._integrals:
+            self._dcols = self._derivative_plan()
+        have, take, W, Wn, euler, generic = self._dcols
+        w = XU1 @ W
+        w += N @ Wn
+        D = np.empty(X.shape, dtype=float)
+        D[:, have] = w[:, take]
+        need = self._need
+        for i, terms in generic:
             acc = 0.0
             for var, law in terms:
                 acc = acc + law.value(ctx) * w[:, need[var]]
             D[:, i] = acc
+        for theta, phi, rates in euler:
+            EulerRateLaw.batch_rates(ctx, theta, phi, w, rates, D)
         return D
+
+    def _derivative_plan(self):
+        """Columns of ``D`` read directly, the products, the integrals of Euler angle rates
+        evaluated together (:meth:`EulerRateLaw.batch_rates`) and the other integrals.
+        """
+        need = self._need
+        have = np.flatnonzero(self._srow >= 0)
+        take = np.array([need[r] for r in self._srow[have]])
+        Wx, Wu, Wn = self._Ws
+        W = np.vstack([Wx, Wu, self._W1s[None]])
+        euler, generic = {}, []
+        for i, terms in self._integrals:
+            laws = [law for _, law in terms]
+            if all(type(law) is EulerRateLaw for law in laws) \
+                    and len({(law.angle, law.theta, law.phi) for law in laws}) == 1 \
+                    and sorted(law.axis for law in laws) == [0, 1, 2]:
+                cols = [None] * 3
+                for var, law in terms:
+                    cols[law.axis] = need[var]
+                euler.setdefault((laws[0].theta, laws[0].phi), []).append(
+                    (i, laws[0].angle, tuple(cols)))
+            else:
+                generic.append((i, terms))
+        euler = [(th, ph, tuple(r)) for (th, ph), r in euler.items()]
+        return have, take, W, Wn, euler, generic
 
     def regimes(self, X, U):
         """Regime of every switching site at each sample, (k, n_switch) int8."""
