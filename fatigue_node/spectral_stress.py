@@ -307,19 +307,14 @@ def equivalent_psd_from_force_factor(H, force_factor, method: str = 'signed_von_
     else:
         Hq = np.einsum('ab,pbf->paf', VON_MISES_CHOLESKY, H)
     P, q = Hq.shape[:2]
-    # real and imaginary parts side by side (a real product: half the work of a complex one),
-    # squared in place, summed over the rows of R and the parts and columns of L
-    FLv = np.ascontiguousarray(FL, dtype=complex).view(np.float64).reshape(F, nf * 2 * r)
+    # real and imaginary parts of the columns of L as rows (F, 2r, nf) (a real product: half
+    # the work of a complex one), squared in place, summed over the rows of R, the parts and
+    # the columns of L in one reduction over contiguous rows of nf
+    FLv = np.ascontiguousarray(np.ascontiguousarray(FL, dtype=complex).view(np.float64).reshape(
+        F, nf, 2 * r).transpose(0, 2, 1)).reshape(F, 2 * r * nf)
     K = Hq.reshape(P * q, F) @ FLv
     K *= K
-    K = K.reshape(P, q, nf * 2 * r)
-    S = K[:, 0].copy()
-    for i in range(1, q):
-        S += K[:, i]
-    S = S.reshape(P, nf, 2 * r)
-    G = S[:, :, 0].copy()
-    for i in range(1, 2 * r):
-        G += S[:, :, i]
+    G = K.reshape(P, q * 2 * r, nf).sum(axis=1)
     return np.ascontiguousarray(G.T)
 
 
