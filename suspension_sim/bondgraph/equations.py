@@ -37,6 +37,35 @@ def _gain(el):
     return gain
 
 
+def effort_index(b: int) -> int:
+    """Column of bond ``b``'s effort among the bond variables (e0, f0, e1, f1, ...)."""
+    return 2 * b
+
+
+def flow_index(b: int) -> int:
+    """Column of bond ``b``'s flow among the bond variables (e0, f0, e1, f1, ...)."""
+    return 2 * b + 1
+
+
+def junction_rows(M: np.ndarray, row: int, graph, name: str, kind: str, ports) -> int:
+    """Write the relations of a ``0`` or ``1`` junction into ``M`` from ``row``; return the
+    next row.
+
+    A 0-junction has one effort on all its bonds and its flows sum to zero (signed by the
+    half-arrows); a 1-junction the same with effort and flow exchanged. ``ports`` maps the
+    junction's port numbers to bond indices. Shared by the linear generator and
+    :func:`suspension_sim.bondgraph.nonlinear.nonlinear_model`.
+    """
+    common, summed = (effort_index, flow_index) if kind == '0' else (flow_index, effort_index)
+    idx = [ports[p] for p in sorted(ports)]
+    for b in idx[1:]:
+        M[row, common(idx[0])], M[row, common(b)] = 1.0, -1.0
+        row += 1
+    for b in idx:
+        M[row, summed(b)] = 1.0 if graph.bonds[b].head == name else -1.0
+    return row + 1
+
+
 def state_space(graph, input_order: Optional[Sequence[str]] = None) -> StateSpace:
     """Assign causality (SCAP) and generate ``x' = A x + B u``, ``y = C x + D u``.
 
@@ -91,11 +120,7 @@ def state_space(graph, input_order: Optional[Sequence[str]] = None) -> StateSpac
     n, m = len(states), len(inputs)
     in_index = {name: i for i, name in enumerate(inputs)}
 
-    def E(b):
-        return 2 * b
-
-    def F(b):
-        return 2 * b + 1
+    E, F = effort_index, flow_index
 
     M = np.zeros((2 * nb, 2 * nb))
     Nx = np.zeros((2 * nb, n))
@@ -146,14 +171,7 @@ def state_space(graph, input_order: Optional[Sequence[str]] = None) -> StateSpac
             M[row + 1, E(b1)], M[row + 1, F(b0)] = 1.0, -el.modulus
             row += 2
         elif el.kind in ('0', '1'):
-            common, summed = (E, F) if el.kind == '0' else (F, E)
-            idx = [ports[p] for p in sorted(ports)]
-            for b in idx[1:]:
-                M[row, common(idx[0])], M[row, common(b)] = 1.0, -1.0
-                row += 1
-            for b in idx:
-                M[row, summed(b)] = 1.0 if graph.bonds[b].head == name else -1.0
-            row += 1
+            row = junction_rows(M, row, graph, name, el.kind, ports)
         else:  # pragma: no cover - every element kind is handled above
             raise ModelError(f'{graph.name}: unsupported element {el!r}')
     if row != 2 * nb:  # pragma: no cover - each bond end gives one relation

@@ -38,6 +38,7 @@ import numpy as np
 from msg_tools.errors import ModelError
 
 from .elements import GY, TF
+from .equations import effort_index, flow_index, junction_rows
 
 __all__ = ['MTF', 'MGY', 'BodyFrameModulus', 'StateModulus', 'EulerRateLaw', 'OneSidedLaw',
            'SpringLaw', 'DamperLaw', 'NonlinearModel', 'nonlinear_model', 'body_vertical',
@@ -812,11 +813,7 @@ def nonlinear_model(graph, input_order: Optional[Sequence[str]] = None,
     n, m = len(states), len(inputs)
     iin = {v: i for i, v in enumerate(inputs)}
 
-    def E(b):
-        return 2 * b
-
-    def F(b):
-        return 2 * b + 1
+    E, F = effort_index, flow_index
 
     # pseudo-inputs: count first
     sites: List[_Site] = []
@@ -883,14 +880,7 @@ def nonlinear_model(graph, input_order: Optional[Sequence[str]] = None,
                 npn += 2
             row += 2
         elif el.kind in ('0', '1'):
-            common, summed = (E, F) if el.kind == '0' else (F, E)
-            idx = [ports[p] for p in sorted(ports)]
-            for b in idx[1:]:
-                M[row, common(idx[0])], M[row, common(b)] = 1.0, -1.0
-                row += 1
-            for b in idx:
-                M[row, summed(b)] = 1.0 if graph.bonds[b].head == name else -1.0
-            row += 1
+            row = junction_rows(M, row, graph, name, el.kind, ports)
         else:
             raise ModelError(f'{graph.name}: unsupported element {el!r}')
     N = np.zeros((2 * nb, n + m + npn + 1))
