@@ -155,8 +155,9 @@ def add_upstream_validity(summary: dict, vehicle=None, mounts=None) -> dict:
     if vehicle is not None:
         summary['tyre_pull_fraction'] = vehicle.tyre_pull_fraction()
         summary.setdefault('validity', {})['tyre_pull'] = vehicle.tyre_pull_flag()
-        if hasattr(vehicle, 'nonlinear_report'):    # dynamics nonlinear (docs/vehicle.md)
-            summary['vehicle_nonlinear'] = vehicle.nonlinear_report()
+        report = vehicle.nonlinear_report()         # None for the linear model
+        if report is not None:
+            summary['vehicle_nonlinear'] = report
     if mounts is not None:
         summary.setdefault('validity', {})['mount_deflection'] = mounts.deflection_check()
     return summary

@@ -46,7 +46,7 @@ the warp of a random road) cannot mislead it (docs/vehicle.md).
 """
 from __future__ import annotations
 
-from typing import Dict
+from typing import Dict, Optional
 
 import numpy as np
 
@@ -685,6 +685,12 @@ class VehicleStage:
         """
         n = max(self._samples, 1)
         return {c.upper(): float(k) / n for c, k in zip(self.corners, self._pull)}
+
+    def nonlinear_report(self) -> Optional[dict]:
+        """What the nonlinear model reports (off-road and stop time, largest angles): ``None``
+        for this linear model (:meth:`NonlinearVehicleStage.nonlinear_report`).
+        """
+        return None
 
     def tyre_pull_warning(self, threshold: float = TYRE_PULL_WARN_FRACTION):
         """A one-line warning when a tyre pulls in more than ``threshold`` of the samples,

@@ -157,10 +157,9 @@ class VehicleSimNode(StreamNodeMixin, Node):
 
     def _nonlinear_values(self):
         """Nonlinear model: time off the road per tyre, stop contact time, largest angles."""
-        report = getattr(self.stage, 'nonlinear_report', None)
-        if report is None:
+        r = self.stage.nonlinear_report()           # None for the linear model
+        if r is None:
             return ()
-        r = report()
         return (*((f'tyre_off_road_s_{c}', repr(v)) for c, v in r['tyre_off_road_s'].items()),
                 *((f'stop_contact_s_{c}', repr(v)) for c, v in r['stop_contact_s'].items()),
                 ('max_abs_pitch_deg', repr(r['max_abs_pitch_deg'])),
