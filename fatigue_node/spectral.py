@@ -5,10 +5,11 @@ one-sided PSD ``G(f)`` [Pa^2/Hz]: from a record (:class:`StreamingWelch`, the fa
 end-of-run cross-check) or in closed form from the road (:mod:`fatigue_node.spectral_stress`,
 the spectral study). Spectral moments ``m_j = int f^j G(f) df``.
 
-Welch (:class:`StreamingWelch`): Hann window, 50 % overlap, constant detrend, density
-scaling (the defaults of ``scipy.signal.welch``), in streaming form (``scipy.signal.get_window``
-and ``scipy.fft.rfft`` on the segments as they complete; equal to ``scipy.signal.welch`` on
-the whole record, to rounding, for any block split).
+Welch (:class:`StreamingWelch`): Hann window, 50 % overlap, constant detrend, density scaling
+(the defaults of ``scipy.signal.welch``), in streaming form (``scipy.signal.get_window`` and
+``scipy.fft.rfft`` on the segments as they complete; the detrend applied after the FFT, at the
+two bins it changes; equal to ``scipy.signal.welch`` on the whole record, to rounding, for any
+block split).
 
 Damage (:func:`spectral_damage`; one implementation per method, FLife 2.3's, Zorman, Slavic
 & Boltezar 2023): the methods of :data:`SPECTRAL_METHODS`,
@@ -141,13 +142,18 @@ class StreamingWelch:
         self._weight[0] = self._scale
         if n % 2 == 0:
             self._weight[-1] = self._scale
+        # The constant detrend done after the FFT: the periodic Hann window's DFT W is
+        # non-zero only at bins 0 and 1 (n / 2 and -n / 4), so X(x - mean) = X(x) - mean W
+        # there and X(x) elsewhere (equal to detrending first, to rounding).
+        self._win_dft = scipy.fft.rfft(self._win)[:2]
         self.segments = 0
         self.n = 0
         self._psd_sum = np.zeros((n // 2 + 1, self.P))
         self._sum = np.zeros(self.P)       # for the static mean
-        # Samples not consumed by a computed segment yet: _store[:_rows]. Its first row is the
-        # start of the next segment to compute.
-        self._store = np.empty((n + self.BATCH_SEGMENTS * self.step, self.P))
+        # Samples not consumed by a computed segment yet, channel by channel (contiguous in
+        # time, so segments are contiguous): _store[:, :_rows]. Its first column is the start
+        # of the next segment to compute.
+        self._store = np.empty((self.P, n + self.BATCH_SEGMENTS * self.step))
         self._rows = 0
         self._vlen = 0                     # rows not consumed by a counted segment
         self._groups: list = []            # segments completed by each process() call, pending
@@ -165,13 +171,13 @@ class StreamingWelch:
         self._sum += x.sum(axis=0)
         if m == 0:
             return
-        if self._rows + m > self._store.shape[0]:
+        if self._rows + m > self._store.shape[1]:
             self._flush()
-            if self._rows + m > self._store.shape[0]:
-                store = np.empty((self._rows + m + self.BATCH_SEGMENTS * self.step, self.P))
-                store[:self._rows] = self._store[:self._rows]
+            if self._rows + m > self._store.shape[1]:
+                store = np.empty((self.P, self._rows + m + self.BATCH_SEGMENTS * self.step))
+                store[:, :self._rows] = self._store[:, :self._rows]
                 self._store = store
-        self._store[self._rows:self._rows + m] = x
+        self._store[:, self._rows:self._rows + m] = x.T
         self._rows += m
         self._groups.append(self._count(m))
 
@@ -189,24 +195,25 @@ class StreamingWelch:
         total = sum(self._groups)
         if total:
             n, step = self.nperseg, self.step
-            # (total, P, n) view of the overlapping segments, no copy; then the constant
-            # detrend (each segment's mean removed) into a new array, windowed in place.
-            view = sliding_window_view(self._store[:(total - 1) * step + n], n, axis=0)[::step]
-            seg = view - view.mean(axis=-1, keepdims=True)
-            seg *= self._win
-            spec = scipy.fft.rfft(seg, axis=-1, overwrite_x=True)
-            # |X|^2 from the interleaved (re, im) pairs, times the density scale (twice that
-            # inside the one-sided band).
-            sq = np.square(spec.view(np.float64))
-            p = sq[..., 0::2] + sq[..., 1::2]
-            p *= self._weight
+            # (P, total, n) view of the overlapping segments, no copy; windowed into a new
+            # array; the constant detrend at bins 0 and 1 after the FFT (see __init__).
+            view = sliding_window_view(self._store[:, :(total - 1) * step + n], n,
+                                       axis=1)[:, ::step]
+            mean = view.mean(axis=-1)
+            spec = scipy.fft.rfft(view * self._win, axis=-1, overwrite_x=True)
+            spec[..., :2] -= mean[..., None] * self._win_dft
+            # |X|^2 summed over each call's segments, from the interleaved (re, im) pairs,
+            # times the density scale (twice that inside the one-sided band).
+            pairs = spec.view(np.float64)
             a = 0
             for count in self._groups:
                 if count:
-                    self._psd_sum += p[a:a + count].sum(axis=0).T
+                    part = pairs[:, a:a + count]
+                    sq = np.einsum('ptk,ptk->pk', part, part)
+                    self._psd_sum += ((sq[:, 0::2] + sq[:, 1::2]) * self._weight).T
                     a += count
             left = self._rows - total * step
-            self._store[:left] = self._store[total * step:self._rows].copy()
+            self._store[:, :left] = self._store[:, total * step:self._rows].copy()
             self._rows = left
         self._groups = []
 
@@ -231,7 +238,8 @@ class StreamingWelch:
     def get_state(self) -> dict:
         self._flush()
         return {'kind': _STATE_KIND, 'P': self.P, 'fs': self.fs, 'nperseg': self.nperseg,
-                'buf': self._store[:self._rows].tolist(), 'psd_sum': self._psd_sum.tolist(),
+                'buf': self._store[:, :self._rows].T.tolist(),
+                'psd_sum': self._psd_sum.tolist(),
                 'segments': self.segments, 'n': self.n, 'sum': self._sum.tolist()}
 
     def set_state(self, state: dict) -> None:
@@ -245,9 +253,9 @@ class StreamingWelch:
             raise StateError(f'StreamingWelch.set_state: psd_sum of shape {psd_sum.shape} and '
                              f'sum of shape {total.shape}, expected '
                              f'{(self.nperseg // 2 + 1, self.P)} and {(self.P,)}')
-        self._store = np.empty((max(buf.shape[0], self.nperseg)
-                                + self.BATCH_SEGMENTS * self.step, self.P))
-        self._store[:buf.shape[0]] = buf
+        self._store = np.empty((self.P, max(buf.shape[0], self.nperseg)
+                                + self.BATCH_SEGMENTS * self.step))
+        self._store[:, :buf.shape[0]] = buf.T
         self._rows = buf.shape[0]
         self._vlen = buf.shape[0]
         self._groups = []

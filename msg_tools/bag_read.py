@@ -9,6 +9,7 @@ parameter schema.
 """
 from __future__ import annotations
 
+import io
 import struct
 from pathlib import Path
 from typing import Any, Dict, Iterator, NamedTuple, Optional, Sequence, Tuple
@@ -121,18 +122,85 @@ def read_bag(path, topics: Optional[Sequence[str]] = None,
     _, mcap_path = bag_files(path)
     selected = list(topics) if topics is not None else None
     with open(mcap_path, 'rb') as f:
-        reader, _ = _open_reader(mcap_path, f)
+        reader, summary = _open_reader(mcap_path, f)
         try:
             if decode:
                 for _schema, channel, message, decoded in reader.iter_decoded_messages(
                         topics=selected, log_time_order=True):
                     yield BagMessage(channel.topic, int(message.log_time), decoded)
             else:
-                for _schema, channel, message in reader.iter_messages(topics=selected,
-                                                                      log_time_order=True):
-                    yield BagMessage(channel.topic, int(message.log_time), message.data)
+                indexed = _indexed_messages(f, summary, selected)
+                if indexed is None:
+                    indexed = ((channel.topic, int(message.log_time), message.data)
+                               for _schema, channel, message in reader.iter_messages(
+                                   topics=selected, log_time_order=True))
+                for topic, log_time, data in indexed:
+                    yield BagMessage(topic, log_time, data)
         except _MCAP_READ_ERRORS as exc:
             raise _not_mcap(mcap_path, exc) from None
+
+
+def _indexed_messages(f, summary, topics: Optional[Sequence[str]]):
+    """The messages of ``topics`` found through the chunks' message indexes, or None where the
+    bag has none (then ``iter_messages`` scans the chunks).
+
+    Same messages and order as ``McapReader.iter_messages(topics, log_time_order=True)``
+    (log time, then position in the file), but only the selected messages are parsed: the
+    library's reader parses every record of each chunk it opens, which in a recorded run is
+    mostly the small viewer messages (250 per simulated second) beside the one block per
+    second that replay reads. Built on the library's record parsers (``ChunkIndex``,
+    ``MessageIndex``, ``Chunk``, ``Message``) and its chunk decompression.
+
+    Yields ``(topic, log_time_ns, data)``.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.records import Chunk, Message, MessageIndex
+    from mcap.stream_reader import get_chunk_data_stream
+    if topics is None:
+        return None
+    wanted = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in topics}
+    chunks = summary.chunk_indexes
+    if not chunks or any(not c.message_index_offsets for c in chunks):
+        return None
+    entries = []                    # (log time, chunk start, offset in chunk, channel id)
+    remaining: Dict[int, int] = {}  # messages still to yield per chunk
+    for c in chunks:
+        for cid in wanted.keys() & c.message_index_offsets.keys():
+            f.seek(c.message_index_offsets[cid])
+            stream = ReadDataStream(f)
+            if stream.read1() != Opcode.MESSAGE_INDEX:
+                raise ValueError(f'no message index at offset {c.message_index_offsets[cid]}')
+            stream.read8()
+            index = MessageIndex.read(stream)
+            entries.extend((t, c.chunk_start_offset, off, cid) for t, off in index.records)
+            remaining[c.chunk_start_offset] = remaining.get(c.chunk_start_offset, 0) + \
+                len(index.records)
+    entries.sort()
+
+    def generate():
+        loaded: Dict[int, bytes] = {}
+        for log_time, start, offset, cid in entries:
+            data = loaded.get(start)
+            if data is None:
+                f.seek(start + 1 + 8)
+                chunk = Chunk.read(ReadDataStream(f))
+                stream, length = get_chunk_data_stream(chunk)
+                data = loaded[start] = stream.read(length)
+            body = io.BytesIO(data)
+            body.seek(offset)
+            stream = ReadDataStream(body)
+            if stream.read1() != Opcode.MESSAGE:
+                raise ValueError(f'no message at offset {offset} of the chunk at {start}')
+            message = Message.read(stream, stream.read8())
+            if message.channel_id != cid:
+                raise ValueError(f'message index of channel {cid} points at channel '
+                                 f'{message.channel_id}')
+            remaining[start] -= 1
+            if not remaining[start]:
+                del loaded[start]
+            yield wanted[cid], int(message.log_time), message.data
+    return generate()
 
 
 def bag_info(path) -> Dict[str, Any]:

@@ -461,6 +461,39 @@ class BagWriter:
         self.message_count += 1
         self.flush_if_due()
 
+    def write_many(self, topic: str, datas: Sequence[bytes], log_times_ns: Sequence[int],
+                   publish_time_ns: Optional[int] = None) -> None:
+        """Append several raw CDR messages of one topic, in order (what :meth:`write` does
+        for each, with one topic lookup and one flush check): ``log_times_ns`` [ns] one per
+        message; ``publish_time_ns`` [ns] for all (default: each message's log time).
+        """
+        self._check_open()
+        channel = self._channels.get(topic)
+        if channel is None:
+            raise ParameterError('topic', 'a topic registered with add_topic', topic)
+        if len(datas) != len(log_times_ns):
+            raise ParameterError('log_times_ns', f'{len(datas)} log times (one per message)',
+                                 len(log_times_ns))
+        if not len(datas):
+            return
+        times = [int(t) for t in log_times_ns]
+        seq = self._sequence[topic]
+        add = self._writer.add_message
+        for data, log_ns in zip(datas, times):
+            seq += 1
+            add(channel, log_ns, bytes(data),
+                log_ns if publish_time_ns is None else int(publish_time_ns), seq)
+        self._sequence[topic] = seq
+        info = self.topics[topic]
+        info.message_count += len(times)
+        lo, hi = min(times), max(times)
+        if info.first_ns is None or lo < info.first_ns:
+            info.first_ns = lo
+        if info.last_ns is None or hi > info.last_ns:
+            info.last_ns = hi
+        self.message_count += len(times)
+        self.flush_if_due()
+
     def flush(self) -> None:
         """Close the current chunk and hand everything to the operating system."""
         self._check_open()

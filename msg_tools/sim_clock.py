@@ -23,6 +23,8 @@ from __future__ import annotations
 import struct
 from typing import Dict, Optional
 
+import numpy as np
+
 from .cdr import decode_float64_multi_array
 from .errors import BlockError
 
@@ -95,6 +97,24 @@ class SimClockStamper:
             sim_ns = last + 1
         self._last[topic] = int(sim_ns)
         return int(sim_ns)
+
+    def log_times(self, topic: str, sim_ns: np.ndarray) -> np.ndarray:
+        """:meth:`log_time` of successive messages on ``topic`` with simulation times
+        ``sim_ns`` (int64 [ns], one call for many; the same values as calling it in turn).
+        """
+        sim_ns = np.asarray(sim_ns, dtype=np.int64)
+        if sim_ns.size == 0:
+            return sim_ns
+        self.now_ns = max(self.now_ns, int(sim_ns.max()))
+        # out[i] = max(sim[i], out[i-1] + 1): out[i] - i is the running max of sim[k] - k.
+        k = np.arange(sim_ns.size, dtype=np.int64)
+        floor = sim_ns - k
+        last = self._last.get(topic)
+        if last is not None:
+            floor[0] = max(floor[0], last + 1)
+        out = np.maximum.accumulate(floor) + k
+        self._last[topic] = int(out[-1])
+        return out
 
     def stamp(self, topic: str, type_name: Optional[str], raw: bytes) -> int:
         """:meth:`log_time` of a received message from its own simulation time."""

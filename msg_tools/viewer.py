@@ -19,37 +19,60 @@ Field mapping (docs/vehicle.md, docs/mounts.md):
 """
 from __future__ import annotations
 
-import math
 import struct
-from typing import Tuple
+from typing import List, Tuple
 
-__all__ = ['quaternion', 'stamp', 'odometry_cdr', 'wrench_cdr', 'time_ns']
+import numpy as np
+
+__all__ = ['quaternion', 'quaternions', 'stamp', 'stamps', 'time_ns', 'times_ns',
+           'odometry_cdr', 'odometry_cdr_rows', 'wrench_cdr', 'wrench_cdr_rows']
 
 _ENCAPSULATION = b'\x00\x01\x00\x00'
 _STAMP = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
-_ODOM_DOUBLES = struct.Struct('<' + 'd' * (3 + 4 + 36 + 3 + 3 + 36))
-_WRENCH_DOUBLES = struct.Struct('<6d')
-_ZEROS36 = (0.0,) * 36
+#: Doubles of an Odometry after its strings: pose (3 + 4), its covariance (36), twist (3 + 3)
+#: and its covariance (36).
+_ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36
+
+
+def quaternions(roll, pitch) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(x, y, z, w)`` arrays of R = R_y(pitch) R_x(roll) (yaw 0), ISO 8855 angles [rad]."""
+    roll, pitch = np.asarray(roll, dtype=float), np.asarray(pitch, dtype=float)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    return sr * cp, cr * sp, -sr * sp, cr * cp
 
 
 def quaternion(roll: float, pitch: float) -> Tuple[float, float, float, float]:
     """``(x, y, z, w)`` of R = R_y(pitch) R_x(roll) (yaw 0), ISO 8855 angles in rad."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    return sr * cp, cr * sp, -sr * sp, cr * cp
+    return tuple(float(q) for q in quaternions(roll, pitch))
 
 
 def stamp(t: float) -> Tuple[int, int]:
     """``(sec, nanosec)`` of a simulation time ``t`` [s] (builtin_interfaces/Time)."""
-    sec = math.floor(t)
-    return int(sec), min(int(round((t - sec) * 1e9)), 999_999_999)
+    sec, nanosec = stamps([t])
+    return int(sec[0]), int(nanosec[0])
 
 
 def time_ns(t: float) -> int:
     """Integer nanoseconds of a simulation time ``t`` [s] (a bag log time)."""
-    sec, nanosec = stamp(t)
+    return int(times_ns([t])[0])
+
+
+def times_ns(t) -> np.ndarray:
+    """Vectorised :func:`time_ns`: int64 nanoseconds of the times ``t`` [s]."""
+    sec, nanosec = stamps(t)
     return sec * 1_000_000_000 + nanosec
+
+
+def stamps(t) -> Tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`stamp`: ``(sec, nanosec)`` int64 arrays of times ``t`` [s] (the same
+    float64 operations, so the same values as :func:`stamp` element by element).
+    """
+    t = np.asarray(t, dtype=float)
+    sec = np.floor(t)
+    nanosec = np.minimum(np.rint((t - sec) * 1e9), 999_999_999.0)
+    return sec.astype(np.int64), nanosec.astype(np.int64)
 
 
 def _string(buf: bytearray, text: str) -> None:
@@ -65,11 +88,69 @@ def _align(buf: bytearray, size: int) -> None:
     buf += b'\x00' * ((-pos) % size)
 
 
-def _header(t: float, frame_id: str) -> bytearray:
-    buf = bytearray(_ENCAPSULATION)
-    buf += _STAMP.pack(*stamp(t))
-    _string(buf, frame_id)
-    return buf
+def _layout(frame_ids: Tuple[str, ...]) -> Tuple[bytes, int]:
+    """The constant bytes of a message after the stamp (its strings and padding up to the
+    doubles) and the offset of the doubles in the payload: the stamp is at offset 4.
+    """
+    buf = bytearray(_ENCAPSULATION) + _STAMP.pack(0, 0)
+    for frame_id in frame_ids:
+        _string(buf, frame_id)
+    _align(buf, 8)
+    return bytes(buf[4 + _STAMP.size:]), len(buf)
+
+
+def _rows(t, frame_ids: Tuple[str, ...], doubles: np.ndarray) -> List[bytes]:
+    """CDR bytes of ``len(t)`` messages ``header(stamp, frame_ids[0]), frame_ids[1:],
+    doubles[i]`` built as one byte array (the layout is the same for every row).
+    """
+    doubles = np.ascontiguousarray(doubles, dtype='<f8')
+    n, k = doubles.shape
+    middle, offset = _layout(frame_ids)
+    size = offset + 8 * k
+    out = np.zeros((n, size), dtype=np.uint8)
+    out[:, :4] = np.frombuffer(_ENCAPSULATION, dtype=np.uint8)
+    sec, nanosec = stamps(t)
+    out[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(n, 4)
+    out[:, 8:12] = nanosec.astype('<u4').view(np.uint8).reshape(n, 4)
+    out[:, 12:offset] = np.frombuffer(middle, dtype=np.uint8)
+    out[:, offset:] = doubles.view(np.uint8).reshape(n, 8 * k)
+    raw = out.tobytes()
+    return [raw[i * size:(i + 1) * size] for i in range(n)]
+
+
+def odometry_cdr_rows(t, heave, pitch, roll, heave_rate, pitch_rate,
+                      roll_rate) -> List[bytes]:
+    """CDR bytes of the ``nav_msgs/Odometry`` of many body-motion samples (arrays of one
+    length; the fields of :func:`odometry_cdr`): one message per element, oldest first.
+    """
+    t = np.asarray(t, dtype=float)
+    n = t.size
+    d = np.zeros((n, _ODOM_DOUBLES))
+    d[:, 2] = heave
+    d[:, 3], d[:, 4], d[:, 5], d[:, 6] = quaternions(roll, pitch)
+    twist = 3 + 4 + 36
+    d[:, twist + 2] = heave_rate
+    d[:, twist + 3] = roll_rate
+    d[:, twist + 4] = pitch_rate
+    return _rows(t, ('world', 'body'), d)
+
+
+def wrench_cdr_rows(t, frame_id: str, forces) -> List[bytes]:
+    """CDR bytes of the ``geometry_msgs/WrenchStamped`` of one mount at many samples.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Simulation times [s] (the header stamps).
+    frame_id : str
+        The mount name.
+    forces : array_like, shape (n, 3)
+        Force [N] of the mount on the component (component frame); torque is 0.
+    """
+    forces = np.asarray(forces, dtype=float)
+    d = np.zeros((forces.shape[0], 6))
+    d[:, :3] = forces
+    return _rows(t, (frame_id,), d)
 
 
 def odometry_cdr(t: float, heave: float, pitch: float, roll: float, heave_rate: float,
@@ -89,13 +170,8 @@ def odometry_cdr(t: float, heave: float, pitch: float, roll: float, heave_rate: 
     pitch_rate, roll_rate : float
         [rad/s] (twist angular y and x).
     """
-    buf = _header(t, 'world')
-    _string(buf, 'body')
-    _align(buf, 8)
-    buf += _ODOM_DOUBLES.pack(0.0, 0.0, float(heave), *quaternion(float(roll), float(pitch)),
-                              *_ZEROS36, 0.0, 0.0, float(heave_rate), float(roll_rate),
-                              float(pitch_rate), 0.0, *_ZEROS36)
-    return bytes(buf)
+    return odometry_cdr_rows([t], [heave], [pitch], [roll], [heave_rate], [pitch_rate],
+                             [roll_rate])[0]
 
 
 def wrench_cdr(t: float, frame_id: str, fx: float, fy: float, fz: float) -> bytes:
@@ -110,7 +186,4 @@ def wrench_cdr(t: float, frame_id: str, fx: float, fy: float, fz: float) -> byte
     fx, fy, fz : float
         Force [N] of the mount on the component (component frame); torque is 0.
     """
-    buf = _header(t, frame_id)
-    _align(buf, 8)
-    buf += _WRENCH_DOUBLES.pack(float(fx), float(fy), float(fz), 0.0, 0.0, 0.0)
-    return bytes(buf)
+    return wrench_cdr_rows([t], frame_id, [[fx, fy, fz]])[0]

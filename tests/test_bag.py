@@ -205,6 +205,31 @@ def test_writer_errors(tmp_path):
             bag.add_topic('/x', 'std_msgs/msg/String')
 
 
+def test_write_many_equals_write_one_by_one(tmp_path):
+    """BagWriter.write_many: the same file contents (read back by rosbags) and topic
+    statistics as one write per message; a length mismatch is one ParameterError.
+    """
+    datas = [bytes([i]) * (i + 4) for i in range(7)]
+    times = [5, 9, 9, 12, 30, 31, 40]
+    with BagWriter(tmp_path / 'one') as bag:
+        bag.add_topic('/x', F64)
+        for d, t in zip(datas, times):
+            bag.write('/x', d, t, 99)
+    with BagWriter(tmp_path / 'many') as bag:
+        bag.add_topic('/x', F64)
+        bag.write_many('/x', datas[:3], times[:3], 99)
+        bag.write_many('/x', [], [], 99)
+        bag.write_many('/x', datas[3:], times[3:], 99)
+        with pytest.raises(ParameterError, match='log_times_ns'):
+            bag.write_many('/x', datas[:2], times[:1])
+
+    def contents(path):
+        with AnyReader([path]) as reader:
+            return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    assert contents(tmp_path / 'many') == contents(tmp_path / 'one')
+    assert bag_info(tmp_path / 'many')['topics'] == bag_info(tmp_path / 'one')['topics']
+
+
 # -- crash safety and recovery ------------------------------------------------------------
 
 def _truncated_copy(src_bag: Path, dst: Path, size: int) -> Path:

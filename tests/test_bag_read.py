@@ -193,3 +193,69 @@ def test_no_messages_on_the_topic(tmp_path):
     bag_dir = _bag(tmp_path, [_stream(0)])
     with pytest.raises(InputFileError, match='no messages on /fatigue/stress'):
         list(bag_blocks(bag_dir, '/fatigue/stress'))
+
+
+def _library_read(path, topics):
+    """Reference: the ``mcap`` library's own ``iter_messages`` (it parses every record of
+    each chunk), ``(topic, log time, bytes)``.
+    """
+    from mcap.reader import make_reader
+    with open(path, 'rb') as f:
+        return [(c.topic, int(m.log_time), m.data) for _s, c, m in
+                make_reader(f).iter_messages(topics=topics, log_time_order=True)]
+
+
+def test_selected_topics_through_the_message_indexes_equal_the_library(tmp_path):
+    """read_bag with a topic selection parses only the selected messages (the chunks'
+    message indexes): the same messages, bytes and order as the library's ``iter_messages``
+    and as rosbags, with many small messages of other topics in the same chunks.
+    """
+    rng = np.random.default_rng(5)
+    with BagWriter(tmp_path / 'bag', chunk_size=4000) as bag:
+        for topic in TOPICS:
+            bag.add_topic(topic, F64)
+        for i in range(300):
+            bag.write(TOPICS[2], rng.bytes(int(rng.integers(4, 60))), T0 + 7 * i)
+            if i % 25 == 0:
+                bag.write(TOPICS[1], _cdr(_stream(i)), T0 + 7 * i + 3)
+    mcap_path = next((tmp_path / 'bag').glob('*.mcap'))
+    assert bag_info(tmp_path / 'bag')['chunk_count'] > 3
+    for topics in ([TOPICS[1]], [TOPICS[2]], [TOPICS[1], TOPICS[2]]):
+        got = [tuple(m) for m in read_bag(tmp_path / 'bag', topics)]
+        assert got == _library_read(mcap_path, topics) == _rosbags(tmp_path / 'bag', topics)
+    assert len([m for m in read_bag(tmp_path / 'bag', [TOPICS[1]])]) == 12
+
+
+def test_a_bag_without_message_indexes_is_read_by_scanning_its_chunks(tmp_path):
+    from mcap.writer import IndexType
+    path = tmp_path / 'noindex.mcap'
+    written = []
+    with open(path, 'wb') as f:
+        writer = Writer(f, chunk_size=3000, index_types=IndexType.CHUNK)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(F64, 'ros2msg', b'float64[] data')
+        channels = [writer.register_channel(t, 'cdr', schema) for t in TOPICS]
+        for i in range(40):
+            data = _cdr(_stream(i, n=5))
+            writer.add_message(channels[i % 3], T0 + i, data, T0 + i, i)
+            written.append((TOPICS[i % 3], T0 + i, data))
+        writer.finish()
+    assert [tuple(m) for m in read_bag(path, [TOPICS[0]])] == written[0::3] == \
+        _library_read(path, [TOPICS[0]])
+
+
+def test_a_corrupt_message_index_is_one_input_file_error(tmp_path):
+    bag_dir = _bag(tmp_path, [_stream(i) for i in range(20)])
+    mcap_path = next(bag_dir.glob('*.mcap'))
+    from mcap.reader import make_reader
+    with open(mcap_path, 'rb') as f:
+        chunk = make_reader(f).get_summary().chunk_indexes[1]
+    offset = min(chunk.message_index_offsets.values())
+    data = bytearray(mcap_path.read_bytes())
+    # the first entry's message offset (after opcode, length, channel id, array length and
+    # the entry's log time) now points beyond the chunk
+    entry = offset + 1 + 8 + 2 + 4 + 8
+    data[entry:entry + 8] = (10 ** 9).to_bytes(8, 'little')
+    mcap_path.write_bytes(bytes(data))
+    with pytest.raises(InputFileError, match='not a readable MCAP bag'):
+        list(read_bag(bag_dir, [TOPICS[0], TOPICS[1]]))

@@ -128,3 +128,55 @@ def test_sim_clock_log_times():
     assert s.now_ns == 3_000_000_250
     # not a block: the latest simulation time
     assert s.stamp('/x', 'std_msgs/msg/Float64MultiArray', b'\x00\x01\x00\x00') == 3_000_000_250
+
+
+def test_viewer_rows_equal_rosbags_serialization():
+    """The row builders (what the recorder and the nodes write) byte for byte against
+    rosbags' serialiser (zero padding, as ours) of messages filled field by field.
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    from msg_tools.viewer import odometry_cdr_rows, wrench_cdr_rows
+    store = get_typestore(Stores.ROS2_KILTED)
+    T = store.types
+    rng = np.random.default_rng(3)
+    t = np.concatenate([np.arange(0, 3, 0.02), [1.0 - 1e-10, 7.9999999996, 12345.6789]])
+
+    def header(ti, frame):
+        sec = int(np.floor(ti))
+        nanosec = min(int(round((ti - sec) * 1e9)), 999_999_999)
+        return T['std_msgs/msg/Header'](T['builtin_interfaces/msg/Time'](sec, nanosec), frame)
+
+    vec, zeros36 = T['geometry_msgs/msg/Vector3'], np.zeros(36)
+    f = rng.normal(scale=200.0, size=(t.size, 3))
+    for raw, ti, fi in zip(wrench_cdr_rows(t, 'rear_left', f), t, f):
+        m = T['geometry_msgs/msg/WrenchStamped'](header(ti, 'rear_left'), T[
+            'geometry_msgs/msg/Wrench'](vec(*(float(v) for v in fi)), vec(0.0, 0.0, 0.0)))
+        assert raw == bytes(store.serialize_cdr(m, 'geometry_msgs/msg/WrenchStamped'))
+    a = rng.normal(scale=0.05, size=(t.size, 6))
+    for raw, ti, (heave, pitch, roll, vz, wy, wx) in zip(odometry_cdr_rows(t, *a.T), t, a):
+        cr, sr, cp, sp = np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2)
+        pose = T['geometry_msgs/msg/Pose'](
+            T['geometry_msgs/msg/Point'](0.0, 0.0, float(heave)),
+            T['geometry_msgs/msg/Quaternion'](float(sr * cp), float(cr * sp), float(-sr * sp),
+                                              float(cr * cp)))
+        twist = T['geometry_msgs/msg/Twist'](vec(0.0, 0.0, float(vz)),
+                                             vec(float(wx), float(wy), 0.0))
+        m = T['nav_msgs/msg/Odometry'](
+            header(ti, 'world'), 'body',
+            T['geometry_msgs/msg/PoseWithCovariance'](pose, zeros36),
+            T['geometry_msgs/msg/TwistWithCovariance'](twist, zeros36))
+        assert raw == bytes(store.serialize_cdr(m, 'nav_msgs/msg/Odometry'))
+
+
+def test_sim_clock_log_times_of_many_equal_one_by_one():
+    from msg_tools.sim_clock import SimClockStamper
+    rng = np.random.default_rng(9)
+    one, many = SimClockStamper(), SimClockStamper()
+    for _ in range(20):
+        sim = np.sort(rng.integers(0, 10 ** 6, size=int(rng.integers(0, 30))))
+        if rng.random() < 0.3:
+            sim = sim[::-1].copy()          # behind, repeated
+        expected = [one.log_time('/x', int(v)) for v in sim]
+        assert many.log_times('/x', sim).tolist() == expected
+        assert many.now_ns == one.now_ns

@@ -65,7 +65,9 @@ import datetime
 import time
 import importlib
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence
+
+import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -81,7 +83,7 @@ from msg_tools.cdr import decode_float64_multi_array
 from msg_tools.decimate import SimTimeDecimator
 from msg_tools.errors import BlockError, ParameterError
 from msg_tools.sim_clock import SimClockStamper
-from msg_tools.viewer import odometry_cdr, time_ns, wrench_cdr
+from msg_tools.viewer import odometry_cdr_rows, times_ns, wrench_cdr_rows
 from msg_tools.nodes.flow import AckPublisher
 from msg_tools.nodes.ros_params import declare_schema
 
@@ -283,28 +285,33 @@ class Recorder(Node):
 
     def _write(self, topic: str, type_name: str, data: bytes, log_ns: int,
                publish_ns: int) -> bool:
+        return self._write_many(topic, type_name, (data,), (log_ns,), publish_ns)
+
+    def _write_many(self, topic: str, type_name: str, datas: Sequence[bytes],
+                    log_ns: Sequence[int], publish_ns: int) -> bool:
         try:
             if topic not in self.bag.topics:
                 offered = self._offered_qos(topic)
                 if not offered and topic in self._viewer_topics:
                     offered = list(VIEWER_OFFERED_QOS)
                 self.bag.add_topic(topic, type_name, offered)
-            self.bag.write(topic, data, log_ns, publish_ns)
+            self.bag.write_many(topic, datas, log_ns, publish_ns)
         except (OSError, ValueError) as exc:
             self.write_errors += 1
             self.get_logger().error(f'cannot write {topic}: {exc}', throttle_duration_sec=5.0)
             return False
         return True
 
-    def _viewer_log_time(self, topic: str, t: float, wall_ns: int) -> int:
+    def _viewer_log_times(self, topic: str, t: np.ndarray, wall_ns: int) -> np.ndarray:
         if self._sim_clock is None:
-            return wall_ns
-        return self._sim_clock.log_time(topic, time_ns(t))
+            return np.full(t.size, wall_ns, dtype=np.int64)
+        return self._sim_clock.log_times(topic, times_ns(t))
 
     def _write_viewer(self, topic: str, source: str, data: bytes, wall_ns: int,
                       publish_ns: int) -> None:
         """Write the viewer messages of one body-motion or mount-force block (module
-        docstring): the rows one per 1 / viewer_rate_hz s of simulation time.
+        docstring): the rows one per 1 / viewer_rate_hz s of simulation time, built and
+        written for the whole block at once (msg_tools.viewer's row builders).
         """
         try:
             msg = decode_float64_multi_array(data)
@@ -324,12 +331,13 @@ class Recorder(Node):
                 except ValueError:
                     raise BlockError(topic, 'channels ' + ','.join(ODOMETRY_CHANNELS),
                                      ','.join(channels)) from None
-                for r in rows:
-                    t = float(samples[r, 0])
-                    self._write(self._odometry_topic, ODOMETRY_TYPE,
-                                odometry_cdr(t, *(samples[r, j] for j in cols)),
-                                self._viewer_log_time(self._odometry_topic, t, wall_ns),
-                                publish_ns)
+                if rows.size:
+                    picked = samples[rows]
+                    t = picked[:, 0]
+                    self._write_many(self._odometry_topic, ODOMETRY_TYPE,
+                                     odometry_cdr_rows(t, *(picked[:, j] for j in cols)),
+                                     self._viewer_log_times(self._odometry_topic, t, wall_ns),
+                                     publish_ns)
                 return
             mounts = []
             for j, name in enumerate(channels):
@@ -339,13 +347,14 @@ class Recorder(Node):
                     if wrench_topic in self._viewer_topics and \
                             channels[j + 1:j + 3] == [f'fy_{m}', f'fz_{m}']:
                         mounts.append((wrench_topic, m, j))
-            for r in rows:
-                t = float(samples[r, 0])
+            if rows.size:
+                picked = samples[rows]
+                t = picked[:, 0]
                 for wrench_topic, m, j in mounts:
-                    self._write(wrench_topic, WRENCH_TYPE,
-                                wrench_cdr(t, m, samples[r, j], samples[r, j + 1],
-                                           samples[r, j + 2]),
-                                self._viewer_log_time(wrench_topic, t, wall_ns), publish_ns)
+                    self._write_many(wrench_topic, WRENCH_TYPE,
+                                     wrench_cdr_rows(t, m, picked[:, j:j + 3]),
+                                     self._viewer_log_times(wrench_topic, t, wall_ns),
+                                     publish_ns)
         except BlockError as exc:
             self.viewer_errors += 1
             self.get_logger().warning(f'no viewer messages from {topic}: {exc}',

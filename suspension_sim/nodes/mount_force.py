@@ -66,7 +66,7 @@ from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS,
                                     PIPELINE_QOS, VIEWER_QOS, StreamHealth,
                                     StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
-from msg_tools.viewer import wrench_cdr
+from msg_tools.viewer import wrench_cdr_rows
 from suspension_sim.component import MOUNT_FORCE_SCHEMA
 from suspension_sim.mounts_stage import MountForceStage
 
@@ -147,11 +147,14 @@ class MountForceNode(StreamNodeMixin, Node):
 
     def _publish_wrenches(self, out) -> None:
         # The bytes the recorder writes for the bag too (msg_tools.viewer: one code path).
-        for r in self._viewer.rows(sample_index(out.t, self.dt)):
-            t = float(out.t[r])
-            for j, m in enumerate(self.mounts):
-                fx, fy, fz = (float(v) for v in out.samples[r, 1 + 3 * j:4 + 3 * j])
-                self._wrench_pubs[m].publish(wrench_cdr(t, m, fx, fy, fz))
+        rows = self._viewer.rows(sample_index(out.t, self.dt))
+        if rows.size:
+            picked = out.samples[rows]
+            per_mount = [wrench_cdr_rows(picked[:, 0], m, picked[:, 1 + 3 * j:4 + 3 * j])
+                         for j, m in enumerate(self.mounts)]
+            for r in range(rows.size):
+                for m, raws in zip(self.mounts, per_mount):
+                    self._wrench_pubs[m].publish(raws[r])
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:

@@ -57,17 +57,13 @@ from msg_tools.nodes.common import (DIAGNOSTICS_PERIOD, DIAGNOSTICS_QOS,
                                     PIPELINE_QOS, VIEWER_QOS, StreamHealth,
                                     StreamNodeMixin)
 from msg_tools.nodes.ros_params import declare_schema
-from msg_tools.viewer import odometry_cdr, quaternion
+from msg_tools.viewer import odometry_cdr_rows
 from suspension_sim.vehicle import VEHICLE_SIM_SCHEMA, VehicleStage
 
 NODE_NAME = 'vehicle_sim'
 
 #: QoS of every topic: msg_tools.nodes.common (pipeline reliable/64, viewers best effort).
 ODOMETRY_QOS = VIEWER_QOS
-
-
-#: (x, y, z, w) of R = Ry(pitch) Rx(roll) (yaw 0), ISO 8855 angles in rad.
-_quaternion = quaternion
 
 
 class VehicleSimNode(StreamNodeMixin, Node):
@@ -131,9 +127,10 @@ class VehicleSimNode(StreamNodeMixin, Node):
 
     def _publish_odometry(self, body) -> None:
         # The bytes the recorder writes for the bag too (msg_tools.viewer: one code path).
-        for i in self._viewer.rows(sample_index(body.t, self.dt)):
-            self._odom_pub.publish(odometry_cdr(*(float(body.samples[i, j]) for j in
-                                                  (0, 1, 2, 3, 4, 5, 6))))
+        rows = self._viewer.rows(sample_index(body.t, self.dt))
+        if rows.size:
+            for raw in odometry_cdr_rows(*body.samples[rows, :7].T):
+                self._odom_pub.publish(raw)
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
