@@ -56,7 +56,10 @@ class MountForceStage:
         component, component frame, including the static preload under ``gravity``.
     """
 
-    STATE_VERSION = 2
+    STATE_VERSION = 3
+    #: Older states this stage restores (version 2 kept a second simulator for the
+    #: deflections, with the same state as the force simulator).
+    COMPATIBLE_STATE_VERSIONS = (2, 3)
     input_channels = BODY_MOTION_CHANNELS
 
     def __init__(self, mount_params, dt: float,
@@ -70,13 +73,17 @@ class MountForceStage:
             self.component = component_params_from_dict(mount_params, vehicle_params)
         self.dt = float(dt)
         self.model = component_model(self.component, gravity_tilt=True)
-        self.simulator = FOHSimulator(self.model, self.dt)
         self.static_forces = static_mount_forces(self.component).reshape(-1)
         self.output_channels = mount_force_channels(self.component.mount_names)
         self._next_index: Optional[int] = None
         self._acc_columns = tuple(self.input_channels.index(c) for c in _ACC + _TILT)
         self.deflection = MountDeflectionMonitor(self.component, self.model, self.dt,
                                                  _allowable_deflection(mount_params))
+        # One simulation for both: the forces (the model's outputs) and the deflections
+        # (the monitor's outputs of the same states) are outputs of one simulator.
+        self.simulator = FOHSimulator(self.deflection.with_deflection_outputs(self.model),
+                                      self.dt)
+        self._n_forces = self.static_forces.size
 
     def process(self, block: Block) -> Block:
         """Mount forces [N] for one body-motion block (same time base).
@@ -98,10 +105,10 @@ class MountForceStage:
             # at rest relative to the body: the static deflection under the first tilt
             self.simulator.x0 = tilt_equilibrium(self.component, float(samples[0, 2]),
                                                  float(samples[0, 3]))
-        # inputs read in place from the body-motion columns, preload added, written into out
-        self.simulator.step_block(samples, columns=self._acc_columns, out=out[:, 1:],
-                                  offset=self.static_forces)
-        self.deflection.process(samples, self._acc_columns, self.simulator.x0)
+        # inputs read in place from the body-motion columns; forces then deflections
+        y = self.simulator.step_block(samples, columns=self._acc_columns)
+        np.add(y[:, :self._n_forces], self.static_forces, out=out[:, 1:])
+        self.deflection.accumulate(y[:, self._n_forces:])
         if k:
             self._next_index = int(round(float(samples[-1, 0]) / self.dt)) + 1
         return Block(self.output_channels, out)
@@ -145,7 +152,7 @@ class MountForceStage:
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state` (raises StateError on a mismatch)."""
         if not isinstance(state, dict) or state.get('kind') != 'MountForceStage' or \
-                state.get('version') != self.STATE_VERSION:
+                state.get('version') not in self.COMPATIBLE_STATE_VERSIONS:
             raise StateError('not a MountForceStage state of version '
                              f'{self.STATE_VERSION}')
         if tuple(state['mounts']) != self.component.mount_names:
@@ -175,8 +182,8 @@ class MountDeflectionMonitor:
 
     The deflection of mount ``i`` is the displacement of its point on the component relative
     to the body, ``G(p_i) (z_s + z)`` [m] per axis (component frame): ``z_s`` the static
-    deflection under ``gravity``, ``z`` the dynamic states of the component model (simulated
-    here by a second exact FOH simulator of the same model, outputs the deflections). Per
+    deflection under ``gravity``, ``z`` the dynamic states of the component model (outputs
+    ``G(p_i) z`` added to the stage's simulator: :meth:`with_deflection_outputs`). Per
     mount and axis it keeps the sample count, sum, sum of squares and the largest magnitude;
     per axis it reports the largest over the mounts of the 3-sigma deflection ``|mean| + 3
     std`` and of the peak ``max |delta|``. The peak is the same for any block split, the
@@ -200,14 +207,10 @@ class MountDeflectionMonitor:
                  allowable: Optional[float] = None):
         from .component import (body_input_matrix, mass_matrix, point_matrix,
                                 stiffness_matrix, transport)
-        from .lti import StateSpace
         G = np.vstack([point_matrix(p) for p in component.mount_offsets])     # (3N, 6)
-        C = np.hstack([G, np.zeros_like(G)])
-        names = tuple(f'{a}_{m}' for m in component.mount_names for a in _AXES)
-        dmodel = StateSpace(model.A, model.B, C, np.zeros((C.shape[0], model.B.shape[1])),
-                            model.state_names, model.input_names, names, model.state_units,
-                            model.input_units, ('m',) * len(names))
-        self.simulator = FOHSimulator(dmodel, dt)
+        #: Deflection outputs of the component model's states (3N, n_states).
+        self.C = np.hstack([G, np.zeros((G.shape[0], model.A.shape[0] - G.shape[1]))])
+        self.channel_names = tuple(f'{a}_{m}' for m in component.mount_names for a in _AXES)
         self.mount_names = tuple(component.mount_names)
         if component.gravity:
             rhs = -mass_matrix(component) @ transport(component.cg) @ body_input_matrix() @ \
@@ -218,6 +221,18 @@ class MountDeflectionMonitor:
         self.allowable = allowable
         self._zero()
 
+    def with_deflection_outputs(self, model):
+        """``model`` with the dynamic deflections ``G(p_i) z`` [m] appended to its outputs
+        (the rows of :attr:`C`, no feed-through), for :meth:`accumulate`.
+        """
+        from .lti import StateSpace
+        names = self.channel_names
+        return StateSpace(model.A, model.B, np.vstack([model.C, self.C]),
+                          np.vstack([model.D, np.zeros((self.C.shape[0], model.B.shape[1]))]),
+                          model.state_names, model.input_names,
+                          tuple(model.output_names) + names, model.state_units,
+                          model.input_units, tuple(model.output_units) + ('m',) * len(names))
+
     def _zero(self) -> None:
         n = self.static.size
         self.count = 0
@@ -226,18 +241,15 @@ class MountDeflectionMonitor:
         self.peak = np.zeros(n)
 
     def reset(self) -> None:
-        self.simulator.reset()
         self._zero()
 
-    def process(self, samples: np.ndarray, columns, x0) -> None:
-        """Advance over a checked body-motion block (inputs ``columns`` of ``samples``);
-        ``x0``: the force simulator's initial state (used when this stream starts).
+    def accumulate(self, dynamic: np.ndarray) -> None:
+        """Add the dynamic deflections ``(k, 3N)`` [m] of a block (the outputs of
+        :meth:`with_deflection_outputs`); the static deflection is added here.
         """
-        if samples.shape[0] == 0:
+        if dynamic.shape[0] == 0:
             return
-        if self.simulator.x is None and self.simulator.u_last is None:
-            self.simulator.x0 = np.array(x0, dtype=float)
-        d = self.simulator.step_block(samples, columns=columns) + self.static
+        d = dynamic + self.static
         self.count += d.shape[0]
         self.sum += d.sum(axis=0)
         self.sumsq += np.einsum('ij,ij->j', d, d)
@@ -284,8 +296,8 @@ class MountDeflectionMonitor:
                 'per_axis': axes, 'samples': self.count}
 
     def get_state(self) -> dict:
-        return {'version': self.STATE_VERSION, 'simulator': self.simulator.get_state(),
-                'count': self.count, 'sum': self.sum.tolist(), 'sumsq': self.sumsq.tolist(),
+        return {'version': self.STATE_VERSION, 'count': self.count, 'sum': self.sum.tolist(),
+                'sumsq': self.sumsq.tolist(),
                 'peak': self.peak.tolist()}
 
     def set_state(self, state: dict) -> None:
@@ -297,6 +309,7 @@ class MountDeflectionMonitor:
         if any(a.shape != (n,) for a in arrays):
             raise StateError(f'mount-deflection state for {arrays[0].shape} channels, the '
                              f'stage has {n}')
-        self.simulator.set_state(state['simulator'])
+        # (a version-1 state from a MountForceStage state of version 2 also holds a
+        # 'simulator': the same state as the stage's own, which it restores)
         self.count = int(state['count'])
         self.sum, self.sumsq, self.peak = arrays

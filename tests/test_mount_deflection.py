@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from msg_tools.blocks import Block
+from msg_tools.errors import StateError
 from suspension_sim.component import MOUNT_FORCE_SCHEMA, point_matrix
 from suspension_sim.lti import FOHSimulator
 from suspension_sim.mounts_stage import BODY_MOTION_CHANNELS, MountForceStage
@@ -87,3 +88,24 @@ def test_no_allowable_is_ok_and_says_so():
     flag = stage.deflection_check()
     assert flag['ok'] and flag['threshold'] is None
     assert 'mount_max_deflection' in flag['advice']
+
+
+def test_a_state_of_the_previous_version_restores():
+    """A checkpoint written before the deflections became outputs of the force simulator
+    (stage state version 2: a second simulator, in the same state) restores and continues
+    with the same forces and deflection statistics.
+    """
+    p = MOUNT_FORCE_SCHEMA.validate({'location': 'corner'})
+    v = body_motion(2000)
+    parts = list(blocks(v, [1200]))
+    ref = MountForceStage(p, DT)
+    ref.process(parts[0])
+    state = json.loads(json.dumps(ref.get_state()))
+    old = dict(state, version=2)
+    old['deflection'] = dict(state['deflection'], simulator=state['simulator'])
+    stage = MountForceStage(p, DT)
+    stage.set_state(old)
+    assert np.array_equal(stage.process(parts[1]).samples, ref.process(parts[1]).samples)
+    assert stage.deflection_check() == ref.deflection_check()
+    with pytest.raises(StateError, match='version 3'):
+        MountForceStage(p, DT).set_state(dict(state, version=1))
