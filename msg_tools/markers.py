@@ -19,16 +19,15 @@ y left, z up, origin the body CG; docs/foxglove.md):
 Each marker is a plain ``dict`` (:func:`marker`): ``ns``, ``id``, ``type``, ``frame_id``,
 ``position``, ``orientation`` (x, y, z, w), ``scale``, ``color`` (r, g, b, a in 0..1),
 ``points``, ``colors``, ``text``. :func:`marker_array_cdr` writes a list of them as the CDR
-bytes of a ``visualization_msgs/MarkerArray`` (XCDR1 little endian, as
-:mod:`msg_tools.viewer` writes its messages), so an offline tool writes a bag Foxglove opens
-without ROS (:func:`write_markers_bag`); the node adapter
+bytes of a ``visualization_msgs/MarkerArray`` (``rosbags``' serialiser, little endian), so an
+offline tool writes a bag Foxglove opens without ROS (:func:`write_markers_bag`); the node
+adapter
 (``suspension_fatigue.nodes.scene_markers``) turns the same dicts into rclpy messages, and the
 tests check both give the same bytes.
 """
 from __future__ import annotations
 
 import math
-import struct
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -201,64 +200,42 @@ def life_map_markers(xs: Sequence[float], ys: Sequence[float], life_hours, z: fl
 
 
 # --------------------------------------------------------------------------------------------
-# CDR (XCDR1 little endian, alignment relative to the end of the 4-byte encapsulation header)
+# CDR: rosbags' serialiser with its ROS 2 Kilted type store (the installed message layout)
 # --------------------------------------------------------------------------------------------
 
-class _Cdr:
-    def __init__(self):
-        self.buf = bytearray(b'\x00\x01\x00\x00')
-
-    def align(self, n: int) -> None:
-        self.buf += b'\x00' * ((-(len(self.buf) - 4)) % n)
-
-    def pack(self, fmt: str, *values, align: int) -> None:
-        self.align(align)
-        self.buf += struct.pack('<' + fmt, *values)
-
-    def u32(self, v: int) -> None:
-        self.pack('I', v, align=4)
-
-    def string(self, text: str) -> None:
-        raw = text.encode('utf-8') + b'\x00'
-        self.u32(len(raw))
-        self.buf += raw
-
-    def boolean(self, v: bool) -> None:
-        self.buf += b'\x01' if v else b'\x00'
-
-
-def _marker_cdr(w: _Cdr, m: Dict[str, Any], stamp: Tuple[int, int]) -> None:
-    w.pack('iI', *stamp, align=4)                      # header.stamp
-    w.string(m['frame_id'])                            # header.frame_id
-    w.string(m['ns'])
-    w.pack('iii', m['id'], m['type'], m['action'], align=4)
-    w.pack('7d', *m['position'], *m['orientation'], align=8)
-    w.pack('3d', *m['scale'], align=8)
-    w.pack('4f', *m['color'], align=4)
-    w.pack('iI', 0, 0, align=4)                        # lifetime 0 = forever
-    w.boolean(False)                                   # frame_locked
-    w.u32(len(m['points']))
-    for p in m['points']:
-        w.pack('3d', *p, align=8)
-    w.u32(len(m['colors']))
-    for c in m['colors']:
-        w.pack('4f', *c, align=4)
-    w.string('')                                       # texture_resource
-    w.pack('iI', 0, 0, align=4)                        # texture.header.stamp
-    w.string('')                                       # texture.header.frame_id
-    w.string('')                                       # texture.format
-    w.u32(0)                                           # texture.data
-    w.u32(0)                                           # uv_coordinates
-    w.string(m['text'])
-    w.string('')                                       # mesh_resource
-    w.string('')                                       # mesh_file.filename
-    w.u32(0)                                           # mesh_file.data
-    w.boolean(False)                                   # mesh_use_embedded_materials
+def _rosbags_marker_array(markers: Sequence[Dict[str, Any]], stamp: Tuple[int, int], store):
+    """The rosbags ``visualization_msgs/msg/MarkerArray`` of marker dicts (:func:`marker`)."""
+    T = store.types
+    time_t = T['builtin_interfaces/msg/Time']
+    duration_t = T['builtin_interfaces/msg/Duration']
+    header_t = T['std_msgs/msg/Header']
+    point_t = T['geometry_msgs/msg/Point']
+    colour_t = T['std_msgs/msg/ColorRGBA']
+    image = T['sensor_msgs/msg/CompressedImage'](header_t(time_t(0, 0), ''), '',
+                                                 np.zeros(0, dtype=np.uint8))
+    mesh = T['visualization_msgs/msg/MeshFile']('', np.zeros(0, dtype=np.uint8))
+    out = []
+    for m in markers:
+        pose = T['geometry_msgs/msg/Pose'](point_t(*(float(v) for v in m['position'])),
+                                           T['geometry_msgs/msg/Quaternion'](
+                                               *(float(v) for v in m['orientation'])))
+        out.append(T['visualization_msgs/msg/Marker'](
+            header=header_t(time_t(int(stamp[0]), int(stamp[1])), m['frame_id']),
+            ns=m['ns'], id=int(m['id']), type=int(m['type']), action=int(m['action']),
+            pose=pose, scale=T['geometry_msgs/msg/Vector3'](*(float(v) for v in m['scale'])),
+            color=colour_t(*(float(v) for v in m['color'])),
+            lifetime=duration_t(0, 0), frame_locked=False,             # 0: forever
+            points=[point_t(*(float(v) for v in p)) for p in m['points']],
+            colors=[colour_t(*(float(v) for v in c)) for c in m['colors']],
+            texture_resource='', texture=image, uv_coordinates=[], text=m['text'],
+            mesh_resource='', mesh_file=mesh, mesh_use_embedded_materials=False))
+    return T[MARKERS_TYPE](markers=out)
 
 
 def marker_array_cdr(markers: Sequence[Dict[str, Any]], stamp: Tuple[int, int] = (0, 0),
                      delete_all_first: bool = True) -> bytes:
-    """CDR bytes of a ``visualization_msgs/MarkerArray`` of ``markers``.
+    """CDR bytes of a ``visualization_msgs/MarkerArray`` of ``markers`` (little endian,
+    serialised by ``rosbags`` with its ROS 2 Kilted type store).
 
     Parameters
     ----------
@@ -269,15 +246,13 @@ def marker_array_cdr(markers: Sequence[Dict[str, Any]], stamp: Tuple[int, int] =
     delete_all_first : bool
         Lead with a DELETEALL marker, so a viewer drops the scene it showed before.
     """
-    w = _Cdr()
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_KILTED)
     items = list(markers)
     if delete_all_first:
         items.insert(0, marker('', 0, 'cube', action=_DELETEALL,
                                frame_id=items[0]['frame_id'] if items else FRAME_ID))
-    w.u32(len(items))
-    for m in items:
-        _marker_cdr(w, m, stamp)
-    return bytes(w.buf)
+    return bytes(store.serialize_cdr(_rosbags_marker_array(items, stamp, store), MARKERS_TYPE))
 
 
 def write_markers_bag(path, markers: Sequence[Dict[str, Any]], topic: str = '/' + MARKERS_TOPIC,
