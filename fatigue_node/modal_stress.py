@@ -37,7 +37,6 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from msg_tools.errors import ParameterError, StateError
 
@@ -273,6 +272,7 @@ class ModalStressModel(StressModel):
         r = np.empty((n, K))
         if K == 0 or n == 0:
             return r
+        import scipy.signal     # here, not at import: ~1 s of every command's start-up
         p = chunked_product(f, self._gamma)                   # (n, K) modal forces
         zi = self._zi
         if zi is None:           # quasi-static equilibrium with the first sample

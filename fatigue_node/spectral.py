@@ -68,7 +68,6 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 import scipy.fft
-import scipy.signal
 from numpy.lib.stride_tricks import sliding_window_view
 
 from msg_tools.errors import ParameterError, StateError
@@ -135,7 +134,9 @@ class StreamingWelch:
         self.nperseg = int(nperseg)
         self.step = self.nperseg - self.nperseg // 2
         n = self.nperseg
-        self._win = scipy.signal.get_window('hann', n)          # periodic (fftbins=True)
+        # The periodic Hann window (scipy.signal.get_window('hann', n), to 1 ulp), from
+        # numpy: importing scipy.signal costs about 1 s of every command's start-up.
+        self._win = np.hanning(n + 1)[:-1]
         self._scale = 1.0 / (self.fs * np.sum(self._win ** 2))
         # Density scale per frequency, doubled in the one-sided band (all but 0 and Nyquist).
         self._weight = np.full(n // 2 + 1, 2.0 * self._scale)

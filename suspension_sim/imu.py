@@ -57,7 +57,6 @@ import math
 from typing import Dict, List, Optional
 
 import numpy as np
-import scipy.signal
 
 from msg_tools.blocks import Block
 from msg_tools.errors import BlockError, ParameterError, StateError
@@ -533,6 +532,7 @@ class ImuMotionStage:
 
     def _design(self, rate: float) -> None:
         """The grid step and the anti-alias FIR for a nominal IMU rate [Hz]."""
+        import scipy.signal     # here, not at import: ~1 s of every command's start-up
         f_out = 1.0 / self.dt
         self.rate = float(rate)
         self.L = max(1, int(math.ceil(self.rate / f_out - 1e-9)))
@@ -563,6 +563,7 @@ class ImuMotionStage:
         and the central difference of that (a differentiator with a matched low-pass). Every
         channel is delayed by ``M`` output steps to stay aligned.
         """
+        import scipy.signal
         f_out = 1.0 / self.dt
         yc = self.params['yaw_rate_cutoff_hz']
         if yc and yc < wp:
@@ -686,6 +687,7 @@ class ImuMotionStage:
         return self._finish(rows)
 
     def _finish(self, rows: np.ndarray) -> List[Block]:
+        import scipy.signal
         n_idx, f_p, w, alpha, resid = (rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7:10],
                                        rows[:, 10:13])
         k = rows.shape[0]

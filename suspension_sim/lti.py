@@ -28,7 +28,6 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from msg_tools.errors import ModelError, ParameterError, StateError
 
@@ -458,6 +457,7 @@ class FOHSimulator:
                     xi = md.lam * seg[-1] + md.Gp @ u[s0 + n - 1]
             xi_last = seg[-1]
         else:
+            import scipy.signal     # here, not at import: ~1 s of every command's start-up
             XI = np.empty((k, md.lam.size), dtype=complex)
             H = (u[:-1, md.in_cols] @ md.Gpi).view(complex) if md.in_cols is not None \
                 else np.zeros((k - 1, md.lam.size), dtype=complex)

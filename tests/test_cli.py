@@ -61,5 +61,18 @@ def test_text_summary_without_none_and_readable_numbers():
     assert 'None' not in text and 'inf ' not in text and 'nan' not in text
     assert 'no damage (infinite' in text
     assert fmt_life(1.5e38, 'h') == '1.5e+38 h' and fmt_life(None, 'h') == 'n/a'
+    # the answer to act on: verdict, margin, and the flags that did not hold
+    text = format_summary({'duration_s': 2.0, 'samples': 2000, 'gaps': {'count': 0},
+                           'worst_probe': 'p', 'damage': 1e-40, 'min_life_hours': 1.5e38,
+                           'verdict': 'extrapolated: read it as no fatigue damage',
+                           'equivalent_amplitude_mpa': 0.69, 'n_ref': 1e6,
+                           'max_amplitude_mpa': 1.82, 'knee_amplitude_mpa': 382.0,
+                           'margin': 209.7,
+                           'validity': {'sn_extrapolation': {'ok': False, 'advice': 'quote it'},
+                                        'mount_deflection': {'ok': True, 'advice': 'fine'}},
+                           'probes': {}}, 'run:')
+    assert 'verdict: extrapolated: read it as no fatigue damage' in text
+    assert 'S_eq 0.69 MPa at 1e+06 cycles' in text and 'margin 209.7' in text
+    assert 'WARN sn_extrapolation: quote it' in text and 'fine' not in text
     from suspension_fatigue.commands.run import fmt_number
     assert fmt_number(16000) == '16000' and fmt_number(0.5, 's') == '0.5 s'

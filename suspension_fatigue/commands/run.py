@@ -109,6 +109,17 @@ def format_summary(summary: dict, title: str) -> str:
                 f"{fmt_life(summary.get('min_life_km'), 'km')}")
     lines.append(f"  worst probe {fmt_text(worst, 'none')}: damage "
                  f"{fmt_number(summary.get('damage'))}, life {life}")
+    if summary.get('verdict'):
+        lines.append(f"  verdict: {summary['verdict']}")
+    if summary.get('equivalent_amplitude_mpa') is not None:
+        lines.append(f"  S_eq {fmt_number(summary['equivalent_amplitude_mpa'], 'MPa')} at "
+                     f"{fmt_number(summary.get('n_ref'))} cycles, largest amplitude "
+                     f"{fmt_number(summary.get('max_amplitude_mpa'), 'MPa')}, knee "
+                     f"{fmt_number(summary.get('knee_amplitude_mpa'), 'MPa')}: margin "
+                     f"{fmt_number(summary.get('margin'))} (knee / largest amplitude)")
+    for name, flag in (summary.get('validity') or {}).items():
+        if isinstance(flag, dict) and flag.get('ok') is False:
+            lines.append(f"  WARN {name}: {flag.get('advice', '')}")
     qs = summary.get('quasi_static_check') or {}
     if qs.get('warning'):
         lines.append(f"  warning: {qs['warning']}")
