@@ -72,6 +72,9 @@ def peer_damage(stage, stress):
 
 
 def main() -> dict:
+    # As the fatigue node's process does (msg_tools/blas.py says why).
+    from msg_tools.blas import use_one_blas_thread
+    use_one_blas_thread()
     params = load_pipeline_params(duration=DURATION_S)
     model = stress_model_from_params(params['fatigue'], params['mount_force'])
     channels, data = mount_force_record(params)

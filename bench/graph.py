@@ -168,6 +168,9 @@ def main(argv=None) -> dict:
     ap.add_argument('--repeat', type=int, default=3,
                     help='runs of (a) and (c); the median is reported (default 3)')
     args = ap.parse_args(argv)
+    # As `suspension-fatigue run` and every node process do (msg_tools/blas.py says why).
+    from msg_tools.blas import use_one_blas_thread
+    use_one_blas_thread()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     tmp = Path(tempfile.mkdtemp(prefix='bench_graph_'))

@@ -2,9 +2,9 @@
 
 Usage: ``python bench/replay_read.py BAG`` (a directory written by ``suspension-fatigue run``).
 Prints the CPU (``time.thread_time``, min of 7) of ``list(bag_blocks(BAG,
-'/vehicle/body_motion'))`` (the ``mcap`` library's ``iter_messages``, numpy-view CDR decoding,
-``from_block``) and of the peer: the ``rosbags`` package's ``AnyReader`` with its own CDR
-deserializer and the same ``from_block``; their ratio; the wall time (min of 9) of
+'/vehicle/body_motion'))`` (the chunks' message indexes read with the ``mcap`` library's record
+parsers, numpy-view CDR decoding, ``from_block``) and of the peer: the ``rosbags`` package's
+``AnyReader`` with its own CDR deserializer and the same ``from_block``; their ratio; the wall time (min of 9) of
 ``replay_bag(BAG, recorded_params(BAG), start='body_motion')`` and the share of it spent
 reading. Last line: one JSON object.
 """
@@ -43,6 +43,9 @@ def main(argv=None) -> dict:
         sys.exit('usage: python bench/replay_read.py BAG (a bag directory written by '
                  '`suspension-fatigue run`)')
     bag = argv[0]
+    # As `suspension-fatigue replay` does (msg_tools/blas.py says why).
+    from msg_tools.blas import use_one_blas_thread
+    use_one_blas_thread()
     from suspension_fatigue.replay import bag_blocks, recorded_params, replay_bag
 
     topic = '/vehicle/body_motion'

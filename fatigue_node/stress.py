@@ -34,6 +34,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from msg_tools.blas import chunked_product
 from msg_tools.errors import ParameterError
 
 __all__ = ['StressModel', 'STRESS_COMPONENTS', 'EQUIVALENT_METHODS', 'equivalent_stress',
@@ -113,28 +114,6 @@ def equivalent_from_components(sxx, syy, sxy, method: str) -> np.ndarray:
     np.copysign(radius, trace, out=radius)
     radius += 0.5 * trace                   # s1 if trace >= 0 else s2
     return radius
-
-
-#: OpenBLAS runs a GEMM with m n k <= 65536 * 4 multiply-adds on one thread. Larger products
-#: of this tall, thin shape gain nothing from threads, and on a loaded machine the thread
-#: hand-off costs milliseconds per block (measured: 8 ms for (500, 12) x (12, 96), 0.2 ms on one
-#: thread), so :func:`chunked_product` splits them into row chunks below that size.
-_GEMM_SINGLE_THREAD_MNK = 65536 * 4
-
-
-def chunked_product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
-    """``f @ M`` (into ``out`` if given) computed in row chunks small enough for
-    single-threaded BLAS.
-    """
-    n, k = f.shape
-    rows = max(1, _GEMM_SINGLE_THREAD_MNK // max(1, k * M.shape[1]))
-    if out is None:
-        if n <= rows:
-            return f @ M
-        out = np.empty((n, M.shape[1]))
-    for a in range(0, n, rows):
-        np.matmul(f[a:a + rows], M, out=out[a:a + rows])
-    return out
 
 
 class StressModel:

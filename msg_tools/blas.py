@@ -1,13 +1,19 @@
 """One BLAS thread for every BLAS library the stages use (pure: no rclpy).
 
-Used by the study's tasks only (``suspension_fatigue.study.run_scenario``): a pool of P
-processes is the parallelism there (P x P BLAS threads would oversubscribe the cores), and it
-makes the pool, Dask workers and the calling process give identical tables on any core count
-(the models' build rounds differently with many BLAS threads). Runs, nodes and replays keep
-the process's own setting (``OPENBLAS_NUM_THREADS``): the same setting rounds alike, so a
-replay still reproduces its live run bit for bit (docs/performance.md, "suspension_sim").
-The one exception: the nonlinear vehicle's simulator (``suspension_sim.nonlinear``) enters it
-around each block (its products are small; docs/vehicle.md, "Nonlinear vehicle").
+Every process of the tool runs BLAS on one thread: the command line (``suspension-fatigue``,
+:func:`use_one_blas_thread` before a command runs) and every node process
+(:func:`msg_tools.nodes.main.run_node`) enter it for the rest of the process, and the study's
+tasks (``suspension_fatigue.study.run_scenario``) and the nonlinear vehicle's simulator
+(``suspension_sim.nonlinear``, around each block) enter it as a context. Why: the stages'
+products are small (a block's samples times a matrix of tens of columns) and gain nothing from
+threads, but a product just large enough wakes OpenBLAS' worker threads, which then busy-wait:
+on the shared 2-core machine the one-process graph ran 32-49x real time with the default
+threads against 52-59x with one (side by side, load ~2), the models' build (the FE plate) took
+1.8-2.5 s against 1.0-1.4 s, and on a robot's computer the spinning worker takes a core from
+the other nodes. It also makes the pool, Dask workers and the calling process of a study give
+identical tables on any core count (the models' build rounds differently with many BLAS
+threads: 8 vs 1 changed the damage by 1.5e-12 relative), and a run and its replay round alike.
+Library calls from Python (tests, benches) keep the process's setting unless they enter it.
 
 numpy and scipy each ship their own OpenBLAS build; scipy's is loaded only when ``scipy.linalg``
 (or a module using it) is first imported. ``threadpoolctl.threadpool_limits`` limits the
@@ -19,8 +25,40 @@ that imported scipy before. :func:`one_blas_thread` loads both first.
 from __future__ import annotations
 
 import functools
+from typing import Optional
 
-__all__ = ['one_blas_thread']
+import numpy as np
+
+__all__ = ['one_blas_thread', 'use_one_blas_thread', 'chunked_product', 'single_thread_rows',
+           'GEMM_SINGLE_THREAD_MNK']
+
+#: OpenBLAS runs a GEMM with m n k <= 65536 * 4 multiply-adds on one thread. The stages'
+#: products (tall and thin: a block's samples times a small matrix) gain nothing from threads,
+#: and the thread hand-off costs milliseconds per block on a loaded machine (measured: 8 ms
+#: for (500, 12) x (12, 96), 0.2 ms on one thread; the vehicle stage 3x and the mount stage 2x
+#: slower with threads on 60 s of road), so :func:`chunked_product` and the exact simulators'
+#: scan segments (:mod:`suspension_sim.lti`) stay below that size.
+GEMM_SINGLE_THREAD_MNK = 65536 * 4
+
+
+def single_thread_rows(k: int, n: int) -> int:
+    """Rows of an ``(rows, k) @ (k, n)`` product that OpenBLAS runs on one thread (>= 1)."""
+    return max(1, GEMM_SINGLE_THREAD_MNK // max(1, int(k) * int(n)))
+
+
+def chunked_product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+    """``f @ M`` (into ``out`` if given) computed in row chunks small enough for
+    single-threaded BLAS (:data:`GEMM_SINGLE_THREAD_MNK`).
+    """
+    n, k = f.shape
+    rows = single_thread_rows(k, M.shape[1])
+    if out is None:
+        if n <= rows:
+            return f @ M
+        out = np.empty((n, M.shape[1]))
+    for a in range(0, n, rows):
+        np.matmul(f[a:a + rows], M, out=out[a:a + rows])
+    return out
 
 
 @functools.lru_cache(maxsize=1)
@@ -42,3 +80,10 @@ def one_blas_thread():
     loaded at the first call (numpy's and scipy's, which it loads first).
     """
     return _controller().limit(limits=1)
+
+
+def use_one_blas_thread() -> None:
+    """One BLAS thread for the rest of this process (numpy's and scipy's OpenBLAS; calling it
+    again is harmless): what the command line and every node process do before any work.
+    """
+    one_blas_thread()          # effective at once; not restored: the process keeps it

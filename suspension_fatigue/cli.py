@@ -108,6 +108,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
+        from msg_tools.blas import use_one_blas_thread
+        use_one_blas_thread()           # every command: msg_tools/blas.py says why
         code = int(args._run(args) or 0)
         sys.stdout.flush()              # a closed pipe shows up here for buffered output
         return code

@@ -41,6 +41,8 @@ def spin_until(node, done: Callable[[], bool], step_sec: float = 0.1) -> None:
 def run_node(factory: Callable[[], object], name: str, args=None,
              spin: Optional[Callable[[object], None]] = None) -> int:
     """Create the node with ``factory()`` and spin it (or call ``spin(node)``); exit code."""
+    from msg_tools.blas import use_one_blas_thread
+    use_one_blas_thread()               # every node process: msg_tools/blas.py says why
     rclpy.init(args=args)
     node = None
     try:
