@@ -59,7 +59,8 @@ __all__ = ['VON_MISES_Q', 'stress_transfer', 'stress_factor', 'stress_csd',
            'static_tensor', 'static_equivalent', 'SPECTRAL_EQUIVALENT_METHODS',
            'max_normal_plane', 'normal_stress_psd_from_factor', 'normal_vector',
            'VON_MISES_CHOLESKY', 'stress_factor_from_force_factor',
-           'equivalent_psd_from_force_factor']
+           'equivalent_psd_from_force_factor', 'force_psd_weights',
+           'equivalent_psd_from_force_weights']
 
 #: Von Mises quadratic form of plane stress: ``svm^2 = s^T Q s``, ``s = [sxx, syy, sxy]``.
 VON_MISES_Q = np.array([[1.0, -0.5, 0.0], [-0.5, 1.0, 0.0], [0.0, 0.0, 3.0]])
@@ -316,6 +317,53 @@ def equivalent_psd_from_force_factor(H, force_factor, method: str = 'signed_von_
     K *= K
     G = K.reshape(P, q * 2 * r, nf).sum(axis=1)
     return np.ascontiguousarray(G.T)
+
+
+def force_psd_weights(H, method: str = 'signed_von_mises',
+                      component: Optional[str] = None) -> np.ndarray:
+    """Weights ``W`` (P, F (F + 1) / 2) of the equivalent stress PSD as a linear function of
+    the mount forces' cross-spectra: ``G_p(f) = sum_{j <= k} W_p,jk Re S_F,jk(f)``
+    (:func:`equivalent_psd_from_force_weights`), with ``W_p = H_p^T Q H_p`` (von Mises, ``Q``
+    :data:`VON_MISES_Q`) or ``h_pc h_pc^T`` (one component ``c``), its off-diagonal terms
+    twice (the upper triangle in ``numpy.triu_indices`` order), for a quasi-static ``H`` (P,
+    3, F) [Pa/N]. Per stress model: a configuration then costs the forces' cross-spectra.
+    """
+    _check_method(method, component)
+    H = _check_H(H)
+    if method == 'component':
+        Hc = H[:, STRESS_COMPONENTS.index(component)]                  # (P, F)
+        Wq = Hc[:, :, None] * Hc[:, None, :]
+    else:
+        Wq = np.swapaxes(H, 1, 2) @ (VON_MISES_Q @ H)
+    j, k = np.triu_indices(H.shape[2])
+    return np.ascontiguousarray(Wq[:, j, k] * np.where(j == k, 1.0, 2.0))
+
+
+def equivalent_psd_from_force_weights(weights, force_factor) -> np.ndarray:
+    """:func:`equivalent_psd_from_force_factor` from :func:`force_psd_weights`, transposed:
+    ``G`` (P, nf) [Pa^2/Hz] ``= W Re S_F`` with ``Re S_F,jk = sum_r Re(FL_j,r conj(FL_k,r))``
+    (F (F + 1) / 2 rows, real arithmetic on the real and imaginary parts). Equal to the
+    factor form to rounding of the force terms (tested): the error is a few ``1e-16`` of
+    ``sum_j |H_pj F_j L|^2``, so a probe whose stress is a near-cancellation of large force
+    terms has a larger relative error (``1e-16`` over the cancellation ratio squared) than
+    the factor form's, on a PSD far below the probes that carry the damage.
+    """
+    FL = _check_force_factor(force_factor)
+    F, nf, r = FL.shape
+    W = np.asarray(weights, dtype=float)
+    if W.ndim != 2 or W.shape[1] != F * (F + 1) // 2:
+        raise ParameterError('weights', f'force_psd_weights of {F} forces '
+                             f'(P, {F * (F + 1) // 2})', f'shape {W.shape}')
+    # the real and imaginary parts of the r columns as rows (F, 2r, nf), then per force j
+    # the products with the forces k >= j summed over the rows: the upper triangle of Re S_F
+    A = np.ascontiguousarray(np.ascontiguousarray(FL, dtype=complex).view(np.float64).reshape(
+        F, nf, 2 * r).transpose(0, 2, 1))
+    S = np.empty((F * (F + 1) // 2, nf))
+    o = 0
+    for j in range(F):
+        np.einsum('cf,kcf->kf', A[j], A[j:], out=S[o:o + F - j])
+        o += F - j
+    return W @ S
 
 
 def _check_method(method: str, component: Optional[str]) -> None:

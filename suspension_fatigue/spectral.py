@@ -6,9 +6,10 @@ stationary Gaussian ISO 8608 road at constant speed the stress spectra follow in
 
 1. the four wheels' cross-spectral matrix ``S_Z = L L^H`` (:mod:`suspension_sim.road_spectrum`);
 2. the mount forces per road elevation ``H_F(j w)`` (:mod:`suspension_sim.frf`): one-way
-   ``H_force/body H_body/road`` (the vehicle's body channels once per vehicle and frequency
-   grid, cached in a :class:`SpectralCache`; the component's 12-state model per placement and
-   mounts) or the coupled model;
+   ``H_force/body H_body/road`` (the vehicle's modal decomposition once per vehicle, its body
+   channels under the road's factor once per road and frequency grid, cached in a
+   :class:`SpectralCache`; the component's 12-state model decomposed once per mount set, its
+   input matrix per placement) or the coupled model;
 3. the stress-tensor cross-spectra and the equivalent stress PSD at every probe, and the
    static mean from the gravity preload (:mod:`fatigue_node.spectral_stress`);
 4. the damage of each probe by the spectral methods with the project's S-N curve and
@@ -22,14 +23,15 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from msg_tools.errors import ParameterError
 
-__all__ = ['evaluate_spectral', 'SpectralCache', 'frequency_grid', 'stress_spectra',
-           'POINTS_PER_DECADE', 'DEFAULT_SPECTRAL_METHOD']
+__all__ = ['evaluate_spectral', 'evaluate_spectral_many', 'SpectralCache', 'frequency_grid',
+           'stress_spectra', 'section_keys', 'mount_keys', 'POINTS_PER_DECADE',
+           'DEFAULT_SPECTRAL_METHOD']
 
 #: Frequency grid density (log-spaced; 1.2 % spacing resolves peaks of damping ratio >= 0.03
 #: with >= 5 points in their half-power band).
@@ -59,17 +61,73 @@ def _key(*sections) -> str:
     return json.dumps([dict(s) for s in sections], sort_keys=True, default=list)
 
 
+#: The ``mount_force`` keys of a placement (every other key is the mount set's).
+_PLACEMENT_KEYS = ('location', 'location_xyz')
+
+
+def section_keys(params) -> Dict[str, str]:
+    """The cache keys of a configuration's sections (JSON of their values), for
+    :func:`evaluate_spectral` and :func:`stress_spectra` (``keys``).
+
+    A study evaluator computes them once per validated parameter set and passes them with
+    every placement: the placement's ``location`` / ``location_xyz`` are not in them (they
+    are keyed per call), so the keys hold for any placement of the same parameters.
+
+    Returns
+    -------
+    dict
+        ``road`` (the road keys that shape the spectra: not the roughness, the seed, the
+        record), ``vehicle``, ``mounts`` (the ``mount_force`` section but the placement,
+        and the vehicle), ``geometry`` (the component's geometry), ``stress`` (the stress
+        model and equivalent stress of ``fatigue``), ``sn`` (the S-N curve).
+    """
+    road_p, veh_p = _section(params, 'road_profile'), _section(params, 'vehicle_sim')
+    fat_p = _section(params, 'fatigue')
+    keys = {'road': _key({k: v for k, v in road_p.items() if k not in _ROAD_IRRELEVANT}),
+            'vehicle': _key(veh_p),
+            'stress': _key({k: fat_p[k] for k in _STRESS_KEYS + ('equivalent_stress',
+                                                                 'stress_component')}),
+            'sn': _key({k: fat_p[k] for k in _SN_KEYS})}
+    keys.update(mount_keys(params, keys['vehicle']))
+    return keys
+
+
+def mount_keys(params, vehicle_key: Optional[str] = None) -> Dict[str, str]:
+    """:func:`section_keys`'s ``mounts`` (with the vehicle's, ``vehicle_key`` when known)
+    and ``geometry`` alone (a further mount variant of parameters whose other sections are
+    keyed already).
+    """
+    mount_p = _section(params, 'mount_force')
+    vkey = vehicle_key if vehicle_key is not None else _key(_section(params, 'vehicle_sim'))
+    return {'mounts': _key({k: v for k, v in mount_p.items() if k not in _PLACEMENT_KEYS})
+            + '|' + vkey,
+            'geometry': _key({k: mount_p[k] for k in _GEOMETRY_KEYS})}
+
+
+def _placement_key(mount_params: Mapping) -> str:
+    """The placement's part of a component's key (``location``, ``location_xyz``)."""
+    xyz = mount_params.get('location_xyz') if hasattr(mount_params, 'get') else None
+    return repr((mount_params['location'], None if xyz is None else np.ravel(xyz).tolist()))
+
+
 class SpectralCache:
     """What many configurations of one study share (plain dicts, one per process):
 
-    * the vehicle's body-channel, suspension-travel and tyre-force FRFs per vehicle and
-      frequency grid;
-    * the resolved component (placement, mounts) and its modal FRF per grid;
-    * the stress model per stress and geometry parameters;
+    * the vehicle's model and modal decomposition per vehicle, its body-channel,
+      suspension-travel and tyre-force responses per vehicle, road and frequency grid;
+    * the resolved component (placement, mounts), its modal decomposition per mount set and
+      its modal resolvent per grid;
+    * the stress model per stress and geometry parameters, the equivalent stress PSD's
+      weights per stress model;
     * the spectra of a configuration per everything but the road's roughness ``Gd(n0)``:
       every spectrum is proportional to it, so the road classes of one speed share one
       computation (scaled by ``Gd(n0)``).
     """
+
+    #: The tables whose entries depend on the scenario (road, speed: the frequency grid);
+    #: :meth:`clear_scenarios` empties them.
+    SCENARIO_TABLES = ('body', 'component_frfs', 'spectra', 'roads', 'factors', 'grids',
+                       'vehicle_roads', 'component_res', 'forms', 'moment_weights')
 
     #: Entries kept per table before the table is emptied (bounded memory in long studies).
     MAX_ENTRIES = 4096
@@ -91,6 +149,18 @@ class SpectralCache:
         self.forms: Dict[Any, Any] = {}
         self.means: Dict[Any, Any] = {}
         self.moment_weights: Dict[str, Any] = {}
+        self.vehicle_models: Dict[str, Any] = {}
+        self.psd_weights: Dict[Any, Any] = {}
+        self.component_res: Dict[Any, Any] = {}
+        self.bases: Dict[Any, Any] = {}
+
+    def clear_scenarios(self) -> None:
+        """Forget everything that depends on a scenario (:data:`SCENARIO_TABLES`), keep what
+        depends on the vehicle, the mounts or the stress model alone (benches: a new
+        scenario of a study without a new scenario's parameters).
+        """
+        for name in self.SCENARIO_TABLES:
+            getattr(self, name).clear()
 
     def _put(self, table: Dict[str, Any], key: str, value):
         if len(table) >= self.MAX_ENTRIES:
@@ -103,10 +173,28 @@ class SpectralCache:
         the :data:`~suspension_sim.frf.BODY_CHANNELS`, then ``susp_deflection_<c>`` and
         ``tire_force_<c>`` per road elevation.
         """
+        from suspension_sim.frf import BODY_CHANNELS
+        vkey = vkey or _key(vehicle_params)
+        key = vkey + _grid_key(f)
+        hit = self.body.get(key)
+        if hit is None:
+            frf, corners, extra = self.vehicle_model(vehicle_params, vkey)
+            H = frf(f)
+            hit = self._put(self.body, key, (H[:, :len(BODY_CHANNELS)],
+                                             H[:, len(BODY_CHANNELS):], tuple(corners),
+                                             tuple(extra)))
+        return hit
+
+    def vehicle_model(self, vehicle_params: Mapping, vkey: Optional[str] = None):
+        """``(ModalFRF, corners, extra_names)`` of the vehicle (its modal decomposition, per
+        vehicle: every road and frequency grid shares it): the
+        :data:`~suspension_sim.frf.BODY_CHANNELS`, then ``susp_deflection_<c>`` and
+        ``tire_force_<c>`` per road elevation.
+        """
         from suspension_sim.frf import BODY_CHANNELS, ModalFRF
         from suspension_sim.vehicle import build_vehicle_model, model_corners
-        key = (vkey or _key(vehicle_params)) + _grid_key(f)
-        hit = self.body.get(key)
+        vkey = vkey or _key(vehicle_params)
+        hit = self.vehicle_models.get(vkey)
         if hit is None:
             corners = model_corners(vehicle_params['model'])
             extra = [f'susp_deflection_{c}' for c in corners] + \
@@ -114,26 +202,28 @@ class SpectralCache:
             model = build_vehicle_model(dict(vehicle_params))
             frf = ModalFRF(model, ([f'z_{c}' for c in corners], [f'zd_{c}' for c in corners]),
                            list(BODY_CHANNELS) + extra)
-            H = frf(f)
-            hit = self._put(self.body, key, (H[:, :len(BODY_CHANNELS)],
-                                             H[:, len(BODY_CHANNELS):], tuple(corners),
-                                             tuple(extra)))
+            hit = self._put(self.vehicle_models, vkey, (frf, tuple(corners), tuple(extra)))
         return hit
 
     def component(self, mount_params: Mapping, vehicle_params: Mapping,
-                  key: Optional[str] = None):
-        """The resolved :class:`~suspension_sim.component.ComponentParams`."""
+                  key: Optional[str] = None, base_key: Optional[str] = None):
+        """The resolved :class:`~suspension_sim.component.ComponentParams` (``key``: of the
+        mount set and placement; ``base_key``: of the mount set, :func:`section_keys`'s
+        ``mounts``).
+        """
         import dataclasses
 
         from suspension_sim.component import component_cg, component_params_from_dict
-        key = key or _key(mount_params, vehicle_params)
+        if base_key is None:
+            base_key = _key({k: v for k, v in mount_params.items()
+                             if k not in _PLACEMENT_KEYS}) + '|' + _key(vehicle_params)
+        key = key or base_key + _placement_key(mount_params)
         cp = self.components.get(key)
         if cp is None:
             # the placement (location, location_xyz) moves the CG only: the component of the
             # same mounts at another placement is resolved once, then its CG is placed
             # (component_cg checks the location and the footprint on the body)
-            bkey = _key({k: v for k, v in mount_params.items()
-                         if k not in ('location', 'location_xyz')}, vehicle_params)
+            bkey = base_key
             base = self.components.get(bkey)
             if base is None:
                 base = self._put(self.components, bkey,
@@ -159,21 +249,27 @@ class SpectralCache:
             H = self._put(self.component_frfs, key, component_response_frf(cp)(f))
         return H
 
-    def stress_model(self, fatigue_params: Mapping, mount_params: Mapping):
-        """The stress model of :func:`fatigue_node.stress_sources.stress_model_from_params`."""
+    def stress_model(self, fatigue_params: Mapping, mount_params: Mapping,
+                     key: Optional[str] = None):
+        """The stress model of :func:`fatigue_node.stress_sources.stress_model_from_params`
+        (``key``: :func:`section_keys`'s ``stress`` and ``geometry``).
+        """
         from fatigue_node.stress_sources import stress_model_from_params
-        key = _key({k: fatigue_params[k] for k in _STRESS_KEYS},
-                   {k: mount_params[k] for k in _GEOMETRY_KEYS})
+        key = key or (_key({k: fatigue_params[k] for k in _STRESS_KEYS + (
+            'equivalent_stress', 'stress_component')}) +
+            _key({k: mount_params[k] for k in _GEOMETRY_KEYS}))
         model = self.stress.get(key)
         if model is None:
             model = self._put(self.stress, key,
                               stress_model_from_params(fatigue_params, mount_params))
         return model
 
-    def sn_curve(self, fatigue_params: Mapping):
-        """``(SNCurve, n_ref)`` of a ``fatigue`` section."""
+    def sn_curve(self, fatigue_params: Mapping, key: Optional[str] = None):
+        """``(SNCurve, n_ref)`` of a ``fatigue`` section (``key``: :func:`section_keys`'s
+        ``sn``).
+        """
         from fatigue_node.pipeline import sn_curve_from_params
-        key = _key({k: fatigue_params[k] for k in _SN_KEYS})
+        key = key or _key({k: fatigue_params[k] for k in _SN_KEYS})
         hit = self.curves.get(key)
         if hit is None:
             hit = self._put(self.curves, key, (sn_curve_from_params(fatigue_params),
@@ -207,20 +303,25 @@ class SpectralCache:
     def vehicle_road(self, vehicle_params: Mapping, vkey: str, road, rkey: str,
                      f: np.ndarray) -> Dict[str, Any]:
         """The vehicle under the unit-roughness ``road`` (per vehicle, road geometry and grid):
-        ``body`` (nf, 5, m), ``L`` (nf, m, r), the body channels' factors ``BL = body L``
-        (nf, 5, r) and ``BLt`` (5, nf r), ``corners``, ``var_travel`` and ``var_tyre``.
+        ``L`` (nf, m, r), the body channels' factors ``BL = H_body L`` (nf, 5, r) and ``BLt``
+        (5, nf r), ``corners``, ``var_travel`` and ``var_tyre``, from the vehicle's modal
+        decomposition applied to the road's factor
+        (:meth:`suspension_sim.frf.ModalFRF.factor_response`; the body FRF itself,
+        :meth:`body_frf`, only where a path needs it).
         """
         key = vkey + '|' + rkey + _grid_key(f)
         hit = self.vehicle_roads.get(key)
         if hit is None:
-            body, extra, corners, _ = self.body_frf(vehicle_params, f, vkey)
+            from suspension_sim.frf import BODY_CHANNELS
+            frf, corners, _ = self.vehicle_model(vehicle_params, vkey)
             L = self.input_factor(road, corners, f, rkey)
-            BL = body @ L
-            var_ex = _variance(f, extra, L)
+            Y = frf.factor_response(f, L)                          # (5 + 2c, nf, r)
+            nb = len(BODY_CHANNELS)
+            BLt = np.ascontiguousarray(Y[:nb]).reshape(nb, -1)
+            var_ex = _variance_of_factor(f, Y[nb:])
             nc = len(corners)
             hit = self._put(self.vehicle_roads, key, {
-                'body': body, 'L': L, 'BL': BL, 'corners': corners,
-                'BLt': np.ascontiguousarray(BL.transpose(1, 0, 2)).reshape(BL.shape[1], -1),
+                'L': L, 'BL': Y[:nb].transpose(1, 0, 2), 'corners': corners, 'BLt': BLt,
                 'var_travel': var_ex[:nc], 'var_tyre': var_ex[nc:]})
         return hit
 
@@ -231,14 +332,17 @@ class SpectralCache:
         lambda)`` (None when the model is not modal).
         """
         from suspension_sim.frf import component_response_frf
-        key = (_mount_set_key(cp), _grid_key(f))
-        hit = self.component_modals.get(key)
+        mkey = _mount_set_key(cp)
+        key = (mkey, _grid_key(f))
+        hit = self.component_res.get(key)
         if hit is None:
-            frf = component_response_frf(cp)
+            frf = self.component_modals.get(mkey)          # the decomposition, per mount set
+            if frf is None:
+                frf = self._put(self.component_modals, mkey, component_response_frf(cp))
             res = None
             if frf.modal:
                 res = 1.0 / (2j * np.pi * f[None, :] - frf.eigenvalues[:, None])
-            hit = self._put(self.component_modals, key, (frf, res))
+            hit = self._put(self.component_res, key, (frf, res))
         return hit
 
     #: Placements of a mount set (same stress model, vehicle, road) evaluated directly
@@ -258,6 +362,14 @@ class SpectralCache:
                 return None
             hit = self._put(self.forms, key, _placement_forms(cp, f, vr, modal, model.H,
                                                               method, component))
+        return hit
+
+    def affine_bases(self, cp, frf) -> Tuple[np.ndarray, np.ndarray]:
+        """:func:`_affine_bases` of a mount set (``frf`` its :meth:`component_modal`'s)."""
+        key = _mount_set_key(cp)
+        hit = self.bases.get(key)
+        if hit is None:
+            hit = self._put(self.bases, key, _affine_bases(cp, frf))
         return hit
 
     def static_mounts(self, cp) -> Tuple[np.ndarray, np.ndarray]:
@@ -318,7 +430,8 @@ def _section(params, name: str) -> Mapping:
 
 
 def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache] = None,
-                   f_hz: Optional[np.ndarray] = None, factors: bool = True) -> Dict[str, Any]:
+                   f_hz: Optional[np.ndarray] = None, factors: bool = True,
+                   keys: Optional[Mapping[str, str]] = None) -> Dict[str, Any]:
     """Closed-form spectra of one configuration (the maths of :func:`evaluate_spectral`).
 
     Parameters
@@ -333,6 +446,9 @@ def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache]
     factors : bool
         Also return the factors ``force_frf``, ``input_factor`` and ``stress_factor`` (the
         one-way path does not need them for the PSDs: :func:`evaluate_spectral` asks without).
+    keys : mapping, optional
+        :func:`section_keys` of ``params`` (computed here when not given; a study evaluator
+        computes them once for all its placements).
 
     Returns
     -------
@@ -350,35 +466,65 @@ def stress_spectra(params, coupled: bool = False, cache: Optional[SpectralCache]
         ``var_component_acc`` (3, m^2/s^4).
     """
     cache = cache if cache is not None else SpectralCache()
-    road_p, veh_p = _section(params, 'road_profile'), _section(params, 'vehicle_sim')
-    mount_p, fat_p = _section(params, 'mount_force'), _section(params, 'fatigue')
-    rkey = _key({k: v for k, v in road_p.items() if k not in _ROAD_IRRELEVANT})
-    road = cache.road(road_p, rkey + repr((road_p['road_class'], road_p['gd_n0'])))
-    f = cache.grid(road.band_hz) if f_hz is None else np.asarray(f_hz, dtype=float)
-    vkey = _key(veh_p)
-    ckey = _key(mount_p) + vkey
-    skey = _key({k: fat_p[k] for k in _STRESS_KEYS + ('equivalent_stress',
-                                                      'stress_component')})
-    key = '|'.join((ckey, skey, rkey, str(bool(coupled)), _grid_key(f)))
+    keys = section_keys(params) if keys is None else keys
+    road, f, ckey, key = _spectra_key(params, coupled, cache, f_hz, keys)
     base = cache.spectra.get(key)
     if base is None or (factors and 'stress_factor' not in base):
         from msg_tools.blas import one_blas_thread
-        unit = _unit_road(road)
         # small matrix products: one BLAS thread is faster than several on a shared machine,
         # and rounds alike whoever calls (the study's tasks, optimize, a script)
         with one_blas_thread():
             base = cache._put(cache.spectra, key, _unit_spectra(
-                params, coupled, cache, f, unit, vkey, ckey, rkey, factors, skey))
+                params, coupled, cache, f, _unit_road(cache, road, keys['road']), keys, ckey,
+                factors))
     return _scaled(base, road)
 
 
-def _unit_road(road):
+def _stress_spectra_many(items, coupled: bool, cache: SpectralCache) -> List[Dict[str, Any]]:
+    """:func:`stress_spectra` (``factors=False``) of several configurations ``(params,
+    keys)``: the ones not cached and on the usual one-way modal route computed together
+    (:func:`_unit_spectra`'s ``defer``, :func:`_finish_many`); the same spectra.
+    """
+    from msg_tools.blas import one_blas_thread
+    bases, jobs = [], []
+    with one_blas_thread():
+        for params, keys in items:
+            road, f, ckey, key = _spectra_key(params, coupled, cache, None, keys)
+            base = cache.spectra.get(key)
+            if base is None:
+                base = cache._put(cache.spectra, key, _unit_spectra(
+                    params, coupled, cache, f, _unit_road(cache, road, keys['road']), keys,
+                    ckey, False, defer=jobs))
+            bases.append((base, road))
+        if jobs:
+            _finish_many(cache, jobs)
+    return [_scaled(base, road) for base, road in bases]
+
+
+def _spectra_key(params, coupled, cache, f_hz, keys):
+    """``(road, f, component key, spectra key)`` of a configuration (the sections checked)."""
+    road_p, mount_p = _section(params, 'road_profile'), _section(params, 'mount_force')
+    for name in ('vehicle_sim', 'fatigue'):
+        _section(params, name)
+    rkey = keys['road']
+    road = cache.road(road_p, rkey + repr((road_p['road_class'], road_p['gd_n0'])))
+    f = cache.grid(road.band_hz) if f_hz is None else np.asarray(f_hz, dtype=float)
+    ckey = keys['mounts'] + _placement_key(mount_p)
+    key = '|'.join((ckey, keys['stress'], rkey, str(bool(coupled)), _grid_key(f)))
+    return road, f, ckey, key
+
+
+def _unit_road(cache: SpectralCache, road, rkey: str):
+    """``road`` with ``Gd(n0) = 1 m^3`` (per road geometry ``rkey``, cached)."""
     import dataclasses
-    return dataclasses.replace(road, gd_n0=1.0)
+    unit = cache.roads.get(rkey + '|unit')
+    if unit is None:
+        unit = cache._put(cache.roads, rkey + '|unit', dataclasses.replace(road, gd_n0=1.0))
+    return unit
 
 
-def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey,
-                  factors=True, skey='') -> Dict[str, Any]:
+def _unit_spectra(params, coupled, cache, f, road, keys, ckey,
+                  factors=True, defer: Optional[list] = None) -> Dict[str, Any]:
     """:func:`stress_spectra` for ``road`` (whose ``Gd(n0)`` is 1 m^3).
 
     One-way with a modal component model (the usual case): every response is a linear
@@ -386,23 +532,33 @@ def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey,
     diag(1 / (j w - lambda)) V^-1 B (H_body L)``, with ``H_body L`` once per vehicle and road,
     ``V``, ``lambda`` once per mount set, ``V^-1 B`` per placement (:func:`_one_way_modal`);
     otherwise (coupled, a non-modal component) the frequency responses are formed.
+
+    ``defer``: a list collecting the configurations of that usual case (quasi-static
+    stresses, an equivalent stress from the forces' cross-spectra, no factors asked) instead
+    of computing their forces, PSDs, variances, moments and band here: :func:`_finish_many`
+    computes them for the whole list at once and fills in the returned dicts.
     """
     from fatigue_node.spectral_stress import (equivalent_psd_from_factor,
-                                              equivalent_psd_from_force_factor,
-                                              max_normal_plane, normal_stress_psd_from_factor,
-                                              static_equivalent, static_tensor, stress_factor,
+                                              equivalent_psd_from_force_weights,
+                                              force_psd_weights, max_normal_plane,
+                                              normal_stress_psd_from_factor, static_equivalent,
+                                              static_tensor, stress_factor,
                                               stress_factor_from_force_factor)
     from suspension_sim.component import mount_force_channels
     from suspension_sim.frf import coupled_force_frf
 
     veh_p, mount_p, fat_p = params['vehicle_sim'], params['mount_force'], params['fatigue']
-    cp = cache.component(mount_p, veh_p, ckey)
+    vkey, rkey, skey = keys['vehicle'], keys['road'], keys['stress']
+    cp = cache.component(mount_p, veh_p, ckey, keys['mounts'])
     vr = cache.vehicle_road(veh_p, vkey, road, rkey, f)
-    body, L, corners = vr['body'], vr['L'], vr['corners']
+    L, corners = vr['L'], vr['corners']
+
+    def body():                     # the body FRF (nf, 5, m), for the paths that form FRFs
+        return cache.body_frf(veh_p, f, vkey)[0]
     n3 = 3 * cp.n_mounts
     out: Dict[str, Any] = {'var_deflection': None, 'static_deflection': None,
                            'var_component_acc': None}
-    model = cache.stress_model(fat_p, mount_p)
+    model = cache.stress_model(fat_p, mount_p, skey + keys['geometry'])
     channels = tuple(mount_force_channels(cp.mount_names)[1:])
     if tuple(model.force_channels) != channels:
         model = model.for_channels(channels)
@@ -435,26 +591,42 @@ def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey,
         out['static_deflection'] = cache.static_mounts(cp)[1]
         G_eq = (w @ forms['G']).reshape(f.size, -1)
     elif modal is not None:
-        FL, defl, acc = _one_way_modal(cp, f, vr, modal)
-        out['var_deflection'] = _variance_of_factor(f, defl)
-        out['var_component_acc'] = _variance_of_factor(f, acc)
+        bases = cache.affine_bases(cp, modal[0])
         out['static_deflection'] = cache.static_mounts(cp)[1]
-        if dynamic or factors or method == 'max_abs_principal':
-            K = stress_factor_from_force_factor(Hs, FL)
+        if not (dynamic or factors or method == 'max_abs_principal'):
+            # the PSD from the forces' cross-spectra, the weights once per model
+            wkey = (skey, keys['geometry'], tuple(model.force_channels), method, component)
+            W = cache.psd_weights.get(wkey)
+            if W is None:
+                W = cache._put(cache.psd_weights, wkey,
+                               force_psd_weights(model.H, method, component))
+        if defer is not None and not (dynamic or factors or method == 'max_abs_principal'):
+            defer.append({'out': out, 'cg': np.asarray(cp.cg, dtype=float), 'n3': n3,
+                          'group': (_mount_set_key(cp), wkey, vkey, rkey, _grid_key(f)),
+                          'shared': (f, vr, modal, bases, W)})
+            G_eq = _DEFERRED
         else:
-            G_eq = equivalent_psd_from_force_factor(model.H, FL, method, component)
+            FL, defl, acc = _one_way_modal(cp, f, vr, modal, bases)
+            w = _grid_weights(cache, f)['trapezoid']
+            out['var_deflection'] = _variance_of_factor(f, defl, w)
+            out['var_component_acc'] = _variance_of_factor(f, acc, w)
+            if dynamic or factors or method == 'max_abs_principal':
+                K = stress_factor_from_force_factor(Hs, FL)
+            else:
+                G_eq = equivalent_psd_from_force_weights(W, FL).T
         if factors:
-            out['force_frf'] = cache.component_frf(cp, ckey, f)[:, :n3] @ body
+            out['force_frf'] = cache.component_frf(cp, ckey, f)[:, :n3] @ body()
     else:
         if coupled:
             HF = coupled_force_frf(veh_p, cp)(f)
         else:
-            Hc = cache.component_frf(cp, ckey, f) @ body                # (nf, 6N+3, m)
+            H_body = body()
+            Hc = cache.component_frf(cp, ckey, f) @ H_body              # (nf, 6N+3, m)
             HF = Hc[:, :n3]
             out['var_deflection'] = _variance(f, Hc[:, n3:2 * n3], L)
             out['static_deflection'] = _static_deflection(cp)
             out['var_component_acc'] = _variance(
-                f, _component_acc(cp, f, body, Hc[:, 2 * n3:]), L)
+                f, _component_acc(cp, f, H_body, Hc[:, 2 * n3:]), L)
         K = stress_factor(Hs, HF, L)
         out['force_frf'] = HF
     F0 = cache.static_mounts(cp)[0]
@@ -479,17 +651,86 @@ def _unit_spectra(params, coupled, cache, f, road, vkey, ckey, rkey,
         out.update({'input_factor': L, 'stress_factor': K})
     BL = vr['BL']
     x, y = float(cp.cg[0]), float(cp.cg[1])
-    a_pt = (BL[:, 0] - x * BL[:, 1] + y * BL[:, 2])[:, None]           # (nf, 1, r)
-    jw2 = (2j * np.pi * f) ** 2
-    out.update({'f': f, 'G_eq': G_eq, 'mean': mean, 'static_tensor': s0,
-                'moments': _moments(cache, f, G_eq), 'band_upper_hz': _band_upper(f, G_eq),
+    # the body point's vertical acceleration per unit road (nf, r): |.|^2 summed over r,
+    # integrated with the trapezoid weights (acceleration) and those over (2 pi f)^4
+    # (displacement, a / (j w)^2)
+    a_pt = np.ascontiguousarray(BL[:, 0] - x * BL[:, 1] + y * BL[:, 2]).view(np.float64)
+    gw = _grid_weights(cache, f)
+    p_pt = np.einsum('fk,fk->f', a_pt, a_pt)
+    later = G_eq is _DEFERRED                   # G_eq, moments, band: _finish_many's
+    out.update({'f': f, 'G_eq': None if later else G_eq, 'mean': mean, 'static_tensor': s0,
+                'moments': None if later else _moments(cache, f, G_eq),
+                'band_upper_hz': None if later else _band_upper(f, G_eq),
                 'probe_names': model.probe_names,
                 'stress_model': model, 'component': cp, 'road': road, 'corners': corners,
-                'var_point_acc': float(_variance_of_factor(f, np.swapaxes(a_pt, 0, 1))[0]),
-                'var_point_disp': float(_variance_of_factor(
-                    f, np.swapaxes(a_pt / jw2[:, None, None], 0, 1))[0]),
+                'var_point_acc': float(gw['trapezoid'] @ p_pt),
+                'var_point_disp': float(gw['displacement'] @ p_pt),
                 'var_travel': vr['var_travel'], 'var_tyre': vr['var_tyre']})
     return out
+
+
+#: :func:`_unit_spectra`'s placeholder of a deferred configuration's PSD.
+_DEFERRED = object()
+
+
+def _finish_many(cache: SpectralCache, jobs: list) -> None:
+    """Complete the configurations :func:`_unit_spectra` deferred: per group (one mount set,
+    stress model, vehicle, road and grid) the one-way modal factors of every placement in one
+    product (:func:`_one_way_modal`'s, the CG's affine bases combined per placement), the
+    deflection and acceleration variances, the forces' cross-spectra and the equivalent
+    stress PSDs (:func:`fatigue_node.spectral_stress.equivalent_psd_from_force_weights`'s),
+    their moments and band, all placements at once. Fills in each job's ``out``.
+    """
+    groups: Dict[tuple, list] = {}
+    for job in jobs:
+        groups.setdefault(job['group'], []).append(job)
+    for members in groups.values():
+        f, vr, (frf, res), (VB, base), W = members[0]['shared']
+        n3 = members[0]['n3']
+        nf, r = f.size, vr['BL'].shape[2]
+        k = len(members)
+        c = np.ones((k, 4))
+        c[:, 1:] = [job['cg'] for job in members]
+        n = VB.shape[1]
+        Bm = (c @ VB.reshape(4, -1)).reshape(k * n, -1)                 # (k n, 5)
+        X = (Bm @ vr['BLt']).reshape(k, n, nf * r)
+        X *= np.repeat(res, r, axis=1)[None]                            # (n, nf r)
+        Xn = np.ascontiguousarray(X.transpose(1, 0, 2)).reshape(n, k * nf * r)
+        Y = (frf.modal_output_matrix @ Xn).reshape(-1, k, nf, r)         # (6N+3, k, nf, r)
+        ba = (c @ base.reshape(4, -1)).reshape(k * 3, 3)                  # body -> CG acc
+        acc = (np.repeat(2j * np.pi * f, r) * Y[2 * n3:].reshape(3, k, nf * r) + (
+            ba @ vr['BLt'][:3]).reshape(k, 3, nf * r).transpose(1, 0, 2)).reshape(3, k, nf, r)
+        gw = _grid_weights(cache, f)
+        wr = np.repeat(gw['trapezoid'], 2 * r)
+
+        def variances(Z):           # (q, k, nf, r) complex -> (q, k)
+            V = np.ascontiguousarray(Z).view(np.float64).reshape(Z.shape[0], k, -1)
+            return (V * V) @ wr
+        var_d, var_a = variances(Y[n3:2 * n3]), variances(acc)
+        # forces (F, k, nf, r) -> real and imaginary parts of the columns as rows (F, k, 2r,
+        # nf), the upper triangle of Re S_F per placement, the PSDs (P, k, nf)
+        F = n3
+        A = np.ascontiguousarray(np.ascontiguousarray(Y[:n3]).view(np.float64).reshape(
+            F, k, nf, 2 * r).transpose(0, 1, 3, 2))
+        S = np.empty((F * (F + 1) // 2, k, nf))
+        o = 0
+        for j in range(F):
+            np.einsum('bcf,jbcf->jbf', A[j], A[j:], out=S[o:o + F - j])
+            o += F - j
+        G = np.ascontiguousarray((W @ S.reshape(S.shape[0], -1)).reshape(-1, k, nf).transpose(
+            1, 0, 2))                                                    # (k, P, nf)
+        P = G.shape[1]
+        mom = G.reshape(k * P, nf) @ gw['moments'].T                     # (k P, 4)
+        band = _band_rows(f, G.reshape(k * P, nf))
+        for i, job in enumerate(members):
+            out = job['out']
+            rows = slice(i * P, (i + 1) * P)
+            b = band[rows]
+            b = b[~np.isnan(b)]
+            out.update({'var_deflection': var_d[:, i], 'var_component_acc': var_a[:, i],
+                        'G_eq': G[i].T,
+                        'moments': {j: mom[rows, q] for q, j in enumerate((0, 1, 2, 4))},
+                        'band_upper_hz': float(b.max()) if b.size else None})
 
 
 #: The pairs ``(a, b, factor)`` of the quadratic forms in ``c = (1, x, y, z)``: ``sum factor
@@ -560,30 +801,47 @@ def _placement_forms(cp, f, vr, modal, H, method, component) -> Dict[str, np.nda
     return {'G': G, 'defl': defl, 'acc': acc}
 
 
-def _one_way_modal(cp, f, vr, modal, gravity: bool = True):
-    """Factors (rows, nf, r) of the mount forces (3N), the dynamic mount deflections (3N)
-    and the component CG's absolute acceleration (3) under the unit road, one-way, from the
-    component's modal decomposition: ``X = R (V^-1 B) (H_body L)`` (n, nf, r) and ``Y = C V
-    X`` (:func:`suspension_sim.frf.component_response_frf`'s outputs).
+def _affine_bases(cp, frf) -> Tuple[np.ndarray, np.ndarray]:
+    """The placement's part of the one-way model as affine functions of the CG ``c = (1, x,
+    y, z)``: ``V^-1 B(cg) = sum_a c_a VB[a]`` (4, n, 5) (:func:`suspension_sim.frf.
+    component_input_matrix` is affine in the CG, exactly: :func:`_placement_forms`) and the
+    body-acceleration-to-CG-acceleration rows ``T(cg)[:3] S = sum_a c_a base[a]`` (4, 3, 3),
+    per mount set (the placement then costs a sum of four small matrices).
     """
     import dataclasses
 
     from suspension_sim.component import body_input_matrix, transport
     from suspension_sim.frf import component_input_matrix
+    S = body_input_matrix()
+    B0 = component_input_matrix(dataclasses.replace(cp, cg=np.zeros(3)))
+    a0 = (transport(np.zeros(3)) @ S)[:3]
+    Bs, bases = [B0], [a0]
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        Bs.append(component_input_matrix(dataclasses.replace(cp, cg=e)) - B0)
+        bases.append((transport(e) @ S)[:3] - a0)
+    return frf.eigenvector_inverse @ np.stack(Bs), np.stack(bases)
+
+
+def _one_way_modal(cp, f, vr, modal, bases=None):
+    """Factors (rows, nf, r) of the mount forces (3N), the dynamic mount deflections (3N)
+    and the component CG's absolute acceleration (3) under the unit road, one-way, from the
+    component's modal decomposition: ``X = R (V^-1 B) (H_body L)`` (n, nf, r) and ``Y = C V
+    X`` (:func:`suspension_sim.frf.component_response_frf`'s outputs). ``bases``:
+    :func:`_affine_bases` of the mount set (computed when not given).
+    """
     frf, res = modal
     nf, r = f.size, vr['BL'].shape[2]
-    B = component_input_matrix(cp)
-    if not gravity:                 # the CG's part of B alone (the terms of _placement_forms)
-        B = B - component_input_matrix(dataclasses.replace(cp, cg=np.zeros(3)))
-    Bm = frf.eigenvector_inverse @ B                                   # (n, 5)
-    X = (Bm @ vr['BLt']).reshape(-1, nf, r) * res[:, :, None]
+    VB, base = _affine_bases(cp, frf) if bases is None else bases
+    x, y, z = (float(v) for v in cp.cg)
+    Bm = VB[0] + x * VB[1] + y * VB[2] + z * VB[3]                   # (n, 5)
+    X = (Bm @ vr['BLt']).reshape(-1, nf, r)
+    X *= res[:, :, None]
     Y = (frf.modal_output_matrix @ X.reshape(X.shape[0], -1)).reshape(-1, nf, r)
     n3 = 3 * cp.n_mounts
-    base = (transport(cp.cg) @ body_input_matrix())[:3]               # body acc -> CG acc
-    if not gravity:
-        base = base - (transport(np.zeros(3)) @ body_input_matrix())[:3]
-    acc = (2j * np.pi * f)[None, :, None] * Y[2 * n3:] + \
-        (base @ vr['BLt'][:3]).reshape(3, nf, r)
+    ba = base[0] + x * base[1] + y * base[2] + z * base[3]          # body acc -> CG acc
+    acc = (2j * np.pi * f)[None, :, None] * Y[2 * n3:] + (ba @ vr['BLt'][:3]).reshape(3, nf, r)
     return Y[:n3], Y[n3:2 * n3], acc
 
 
@@ -619,23 +877,38 @@ def _trapezoid_weights(f: np.ndarray) -> np.ndarray:
     return w
 
 
+def _grid_weights(cache: SpectralCache, f: np.ndarray) -> Dict[str, np.ndarray]:
+    """Integration weights of a grid (cached per grid): ``trapezoid`` (nf,) (``w @ y =
+    np.trapezoid(y, f)``), ``moments`` (4, nf) (times ``f^j``, ``j = 0, 1, 2, 4``) and
+    ``displacement`` (nf,) (over ``(2 pi f)^4``: the variance of ``a / (j w)^2``).
+    """
+    key = _grid_key(f)
+    hit = cache.moment_weights.get(key)
+    if hit is None:
+        w = _trapezoid_weights(f)
+        hit = cache._put(cache.moment_weights, key, {
+            'trapezoid': w, 'moments': np.stack([w * f ** j for j in (0, 1, 2, 4)]),
+            'displacement': w / (2.0 * np.pi * f) ** 4})
+    return hit
+
+
 def _moments(cache: SpectralCache, f: np.ndarray, G: np.ndarray) -> Dict[int, np.ndarray]:
     """:func:`fatigue_node.spectral.spectral_moments` (orders 0, 1, 2, 4) of the columns of
     ``G`` (nf, P) as one product with the trapezoid weights times ``f^j`` (cached per grid).
     """
-    key = _grid_key(f)
-    W = cache.moment_weights.get(key)
-    if W is None:
-        w = _trapezoid_weights(f)
-        W = cache._put(cache.moment_weights, key, np.stack([w * f ** j for j in (0, 1, 2, 4)]))
-    M = W @ G
+    M = _grid_weights(cache, f)['moments'] @ G
     return {j: M[i] for i, j in enumerate((0, 1, 2, 4))}
 
 
-def _variance_of_factor(f: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """Variances (q,) of outputs with factors ``Y`` (q, nf, r) (``S_y = Y Y^H``)."""
-    V = np.ascontiguousarray(Y, dtype=complex).view(np.float64)
-    return np.trapezoid(np.einsum('qfk,qfk->qf', V, V), f, axis=1)
+def _variance_of_factor(f: np.ndarray, Y: np.ndarray,
+                        w: Optional[np.ndarray] = None) -> np.ndarray:
+    """Variances (q,) of outputs with factors ``Y`` (q, nf, r) (``S_y = Y Y^H``); ``w`` the
+    grid's trapezoid weights (:func:`_trapezoid_weights`, computed when not given).
+    """
+    w = _trapezoid_weights(f) if w is None else w
+    q, nf, r = Y.shape
+    V = np.ascontiguousarray(Y, dtype=complex).view(np.float64).reshape(q, nf * 2 * r)
+    return (V * V) @ np.repeat(w, 2 * r)
 
 
 def _variance(f: np.ndarray, H: np.ndarray, L: np.ndarray) -> np.ndarray:
@@ -647,14 +920,29 @@ def _variance(f: np.ndarray, H: np.ndarray, L: np.ndarray) -> np.ndarray:
 
 def _band_upper(f: np.ndarray, G: np.ndarray, energy: float = 0.99) -> Optional[float]:
     """Frequency below which ``energy`` of each PSD column's variance lies; largest [Hz]."""
-    cum = np.zeros_like(G)
-    np.cumsum(0.5 * np.diff(f)[:, None] * (G[1:] + G[:-1]), axis=0, out=cum[1:])
-    total = cum[-1]
+    b = _band_rows(f, G.T, energy)
+    b = b[~np.isnan(b)]
+    return float(b.max()) if b.size else None
+
+
+def _band_rows(f: np.ndarray, Gt: np.ndarray, energy: float = 0.99) -> np.ndarray:
+    """Per row of ``Gt`` (q, nf) the frequency [Hz] below which ``energy`` of its variance
+    (trapezoid) lies; nan for a row without variance. Along the rows (contiguous for a
+    (q, nf) array; each row's cumulative sum is the same sequence of operations whatever
+    the layout).
+    """
+    cum = np.empty(Gt.shape)
+    cum[:, 0] = 0.0
+    inc = Gt[:, 1:] + Gt[:, :-1]
+    inc *= 0.5 * np.diff(f)
+    np.cumsum(inc, axis=1, out=cum[:, 1:])
+    total = cum[:, -1]
     ok = total > 0
-    if not ok.any():
-        return None
-    idx = np.argmax(cum[:, ok] >= energy * total[ok], axis=0)
-    return float(f[idx].max())
+    out = np.full(Gt.shape[0], np.nan)
+    if ok.any():
+        c = cum[ok] if not ok.all() else cum
+        out[ok] = f[np.argmax(c >= energy * total[ok][:, None], axis=1)]
+    return out
 
 
 def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
@@ -662,7 +950,8 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
                       methods: Sequence[str] = ('dirlik', 'tovo_benasciutti', 'zhao_baker',
                                                 'narrow_band'),
                       cache: Optional[SpectralCache] = None,
-                      duration_s: Optional[float] = None) -> Dict[str, Any]:
+                      duration_s: Optional[float] = None,
+                      keys: Optional[Mapping[str, str]] = None) -> Dict[str, Any]:
     """Spectral damage, life, ``S_eq`` and margins of one configuration: one study row.
 
     Parameters
@@ -688,6 +977,9 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
         Share one across the configurations of a study (the vehicle FRF, the stress model).
     duration_s : float, optional
         Record length [s] the damage is quoted over (default ``road_profile.duration``).
+    keys : mapping, optional
+        :func:`section_keys` of ``params`` (a study evaluator computes them once per
+        parameter set; computed here when not given).
 
     Returns
     -------
@@ -709,12 +1001,37 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
         component), ``rms_component_acceleration_m_s2`` (the component CG's absolute
         acceleration, the three axes combined; None coupled).
     """
-    from fatigue_node import margins as mg
-    from fatigue_node.miner import life_from_damage
-    from fatigue_node.plate_fe import natural_frequency_warning
-    from fatigue_node.spectral import (SPECTRAL_METHODS, closed_form_applies,
-                                       expected_max_amplitude)
-    from suspension_sim.vehicle import TYRE_PULL_WARN_FRACTION
+    return evaluate_spectral_many([(params, placement, mount)], coupled, method, methods,
+                                  cache, duration_s, keys)[0]
+
+
+def evaluate_spectral_many(configs: Sequence[Tuple[Any, Any, Any]], coupled: bool = False,
+                           method: str = DEFAULT_SPECTRAL_METHOD,
+                           methods: Sequence[str] = ('dirlik', 'tovo_benasciutti',
+                                                     'zhao_baker', 'narrow_band'),
+                           cache: Optional[SpectralCache] = None,
+                           duration_s: Optional[float] = None,
+                           keys: Optional[Mapping[str, str]] = None) -> List[Dict[str, Any]]:
+    """:func:`evaluate_spectral` of several configurations at once: the same rows, in order.
+
+    Parameters
+    ----------
+    configs : sequence of (params, placement, mount)
+        As :func:`evaluate_spectral`'s first three arguments.
+    coupled, method, methods, cache, duration_s
+        As :func:`evaluate_spectral`.
+    keys : mapping, optional
+        :func:`section_keys`, shared by every configuration (their parameters equal but for
+        the placement, as a study evaluator's); computed per configuration when not given.
+
+    Returns
+    -------
+    list of dict
+        One row per configuration. The spectra are computed per configuration; the
+        closed-form damages of every configuration's probes in one vectorised evaluation
+        (:func:`_worst_scaled_many`), whose cost is then shared.
+    """
+    from fatigue_node.spectral import SPECTRAL_METHODS, closed_form_applies
 
     methods = tuple(methods)
     for m in methods:
@@ -724,19 +1041,42 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
         raise ParameterError('spectral_method', 'one of the methods evaluated (' +
                              ', '.join(methods) + ')', method)
     cache = cache if cache is not None else SpectralCache()
-    sp = stress_spectra(params, coupled, cache, factors=False)
-    road_p, fat_p = params['road_profile'], params['fatigue']
-    T = float(road_p['duration'] if duration_s is None else duration_s)
-    if not (T > 0 and math.isfinite(T)):
-        raise ParameterError('road_profile.duration', 'a record length > 0 s for the '
-                             'spectral damage', T)
-    sn, n_ref = cache.sn_curve(fat_p)
+    prepared = []
+    ks = [section_keys(params) if keys is None else keys for params, _, _ in configs]
+    sps = _stress_spectra_many([(c[0], k) for c, k in zip(configs, ks)], coupled, cache)
+    for (params, placement, mount), k, sp in zip(configs, ks, sps):
+        road_p = params['road_profile']
+        T = float(road_p['duration'] if duration_s is None else duration_s)
+        if not (T > 0 and math.isfinite(T)):
+            raise ParameterError('road_profile.duration', 'a record length > 0 s for the '
+                                 'spectral damage', T)
+        sn, n_ref = cache.sn_curve(params['fatigue'], k['sn'])
+        prepared.append((params, placement, mount, k, sp, sn, n_ref, T))
+    closed = [i for i, c in enumerate(prepared) if closed_form_applies(c[5])]
+    worst: Dict[int, tuple] = dict(zip(closed, _worst_scaled_many(
+        [(prepared[i][4], prepared[i][5], prepared[i][7]) for i in closed], method, methods)))
+    rows = []
+    for i, (params, placement, mount, k, sp, sn, n_ref, T) in enumerate(prepared):
+        hit = worst.get(i)
+        if hit is None:
+            hit = _worst_screened(sp['moments'], sp['mean'], sn, T, method, methods)
+        rows.append(_spectral_row(params, placement, mount, coupled, method, cache, k, sp,
+                                  sn, n_ref, T, *hit))
+    return rows
+
+
+def _spectral_row(params, placement, mount, coupled, method, cache, keys, sp, sn, n_ref, T,
+                  worst, D, by_method) -> Dict[str, Any]:
+    """:func:`evaluate_spectral`'s row of a configuration from its spectra and worst probe."""
+    from fatigue_node import margins as mg
+    from fatigue_node.miner import life_from_damage
+    from fatigue_node.plate_fe import natural_frequency_warning
+    from fatigue_node.spectral import expected_max_amplitude
+    from suspension_sim.vehicle import TYRE_PULL_WARN_FRACTION
+
+    road_p = params['road_profile']
     mean, M = sp['mean'], sp['moments']
     names = sp['probe_names']
-    if closed_form_applies(sn):
-        worst, D, by_method = _worst_scaled(sp, sn, T, method, methods)
-    else:
-        worst, D, by_method = _worst_screened(M, mean, sn, T, method, methods)
     mw = {j: float(M[j][worst]) for j in M}
     speed = float(road_p['speed_kmh'])
     life = life_from_damage(D, T, speed)
@@ -755,7 +1095,7 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
     rms_acc = math.sqrt(sp['var_point_acc'])
     rms_disp = math.sqrt(sp['var_point_disp'])
     travel = 3.0 * math.sqrt(float(np.max(sp['var_travel'])))
-    static = cache.static_tyre_loads(params['vehicle_sim'], _key(params['vehicle_sim']))
+    static = cache.static_tyre_loads(params['vehicle_sim'], keys['vehicle'])
     # Gaussian estimate of the fraction of time the tyre force is below -F_static
     pull = {c.upper(): (0.5 * math.erfc(static[c] / math.sqrt(2.0 * v)) if v > 0 else 0.0)
             for c, v in zip(sp['corners'], sp['var_tyre'])}
@@ -815,54 +1155,108 @@ def evaluate_spectral(params, placement=None, mount=None, coupled: bool = False,
     return row
 
 
-def _worst_scaled(sp, sn, T, method, methods):
-    """:func:`_worst_closed_form` reusing another road class of the same spectra: every PSD
-    scales with ``Gd(n0)`` and the static mean does not, so for a power law each closed form
-    scales as ``(Gd / Gd_0)^(k/2)`` (the mean-stress factor is amplitude-free, the bandwidth
-    parameters scale-free) and the worst probe is the same. Used only when no probe changes
-    between "constant" and "varying" (the absolute rms threshold of
+def _worst_scaled_many(items, method, methods):
+    """Worst probe, its damage and ``{method: damage or None}`` of several configurations
+    ``(spectra, sn, T)`` for closed-form curves (:func:`_pick_worst`), every probe evaluated
+    by :func:`fatigue_node.spectral.spectral_damage_vectors` (FLife's formulas on arrays):
+    those the memo does not serve together, one call over all their probes per S-N curve and
+    duration (each probe's damage is its own elementwise formula: the same numbers as one
+    call per configuration, at the cost of one).
+
+    The memo reuses another road class of the same spectra: every PSD scales with ``Gd(n0)``
+    and the static mean does not, so for a power law each closed form scales as ``(Gd /
+    Gd_0)^(k/2)`` (the mean-stress factor is amplitude-free, the bandwidth parameters
+    scale-free) and the worst probe is the same. Used only when no probe changes between
+    "constant" and "varying" (the absolute rms threshold of
     :func:`fatigue_node.spectral.spectral_applicability`) and the scaled damage stays finite;
     otherwise, and for the first class, evaluated.
     """
-    from fatigue_node.spectral import NEGLIGIBLE_RMS_FRACTION, NEGLIGIBLE_RMS_PA
-    M, mean = sp['moments'], sp['mean']
-    memo = sp.get('damage_memo')
-    gd = float(sp['road'].gd_n0)
-    key = (sn.material, sn.mean_stress, sn.compressive_mean_benefit, float(sn.k), float(T),
-           method, tuple(methods))
+    from fatigue_node.spectral import (NEGLIGIBLE_RMS_FRACTION, NEGLIGIBLE_RMS_PA,
+                                       spectral_damage_vectors)
+    if not items:
+        return []
+    out: list = [None] * len(items)
+    groups: Dict[tuple, list] = {}
+    # the probes above the negligible rms (spectral_applicability's test), of every item at
+    # once, then per item
+    m0 = np.concatenate([sp['moments'][0] for sp, _, _ in items])
     with np.errstate(invalid='ignore'):
-        loud = np.sqrt(np.where(M[0] > 0, M[0], 0.0)) > np.maximum(
-            NEGLIGIBLE_RMS_PA, NEGLIGIBLE_RMS_FRACTION * np.abs(mean))
-    hit = memo.get(key) if memo is not None else None
-    if hit is not None and np.array_equal(hit[1], loud):
-        gd0, _, worst, D0, by0 = hit
-        scale = (gd / gd0) ** (0.5 * sn.k)
-        D = D0 * scale
-        by_method = {m: (None if v is None else v * scale) for m, v in by0.items()}
-        if math.isfinite(D) or not math.isfinite(D0):
-            return worst, D, by_method
-    worst, D, by_method = _worst_closed_form(M, mean, sn, T, method, methods)
-    if memo is not None and len(memo) < 64:
-        memo[key] = (gd, loud, worst, D, by_method)
-    return worst, D, by_method
+        louds = np.sqrt(np.where(m0 > 0, m0, 0.0)) > np.maximum(
+            NEGLIGIBLE_RMS_PA, NEGLIGIBLE_RMS_FRACTION * np.abs(
+                np.concatenate([sp['mean'] for sp, _, _ in items])))
+    o = 0
+    for i, (sp, sn, T) in enumerate(items):
+        n = sp['mean'].size
+        loud = louds[o:o + n]
+        o += n
+        memo = sp.get('damage_memo')
+        gd = float(sp['road'].gd_n0)
+        key = (sn.material, sn.mean_stress, sn.compressive_mean_benefit, float(sn.k),
+               float(T), method, tuple(methods))
+        hit = memo.get(key) if memo is not None else None
+        if hit is not None and np.array_equal(hit[1], loud):
+            gd0, _, worst, D0, by0 = hit
+            scale = (gd / gd0) ** (0.5 * sn.k)
+            D = D0 * scale
+            if math.isfinite(D) or not math.isfinite(D0):
+                out[i] = (worst, D, {m: (None if v is None else v * scale)
+                                     for m, v in by0.items()})
+                continue
+        groups.setdefault(key, []).append((i, memo, gd, loud))
+    for key, members in groups.items():
+        sp0, sn, T = items[members[0][0]]
+        Ms = [items[i][0]['moments'] for i, *_ in members]
+        means = [items[i][0]['mean'] for i, *_ in members]
+        if len(members) == 1:
+            Mc, meanc = Ms[0], means[0]
+        else:
+            Mc = {j: np.concatenate([M[j] for M in Ms]) for j in Ms[0]}
+            meanc = np.concatenate(means)
+        dam = spectral_damage_vectors(Mc, T, sn, meanc, tuple(dict.fromkeys(methods)))
+        sizes = {mean.size for mean in means}
+        fast = None
+        if len(sizes) == 1:         # one largest finite damage per item: no tie, no nan
+            prim = dam[method].reshape(len(members), -1)
+            arg = np.argmax(prim, axis=1)
+            best = prim[np.arange(len(members)), arg]
+            if not np.isnan(prim).any() and np.all((prim == best[:, None]).sum(axis=1) == 1):
+                n = prim.shape[1]
+                at = arg + n * np.arange(len(members))
+                vals = {m: dam[m][at].tolist() for m in methods}
+                fast = [(int(w), float(best[q]), {m: (None if math.isnan(vals[m][q]) else
+                                                      vals[m][q]) for m in methods})
+                        for q, w in enumerate(arg)]
+        o = 0
+        for q, ((i, memo, gd, loud), M, mean) in enumerate(zip(members, Ms, means)):
+            n = mean.size
+            if fast is not None:
+                res = out[i] = fast[q]
+            else:
+                part = {m: v[o:o + n] for m, v in dam.items()}
+                res = out[i] = _pick_worst(part, M, mean, sn, T, method, methods)
+            o += n
+            if memo is not None and len(memo) < 64:
+                memo[key] = (gd, loud) + res
+    return out
 
 
-def _worst_closed_form(M, mean, sn, T, method, methods):
-    """Worst probe, its damage and ``{method: damage or None}`` for a closed-form curve: every
-    probe evaluated at once (:func:`fatigue_node.spectral.spectral_damage_vector`, FLife's
-    formulas on arrays); the worst is the largest finite damage of ``method`` (ties: the
-    first in decreasing narrow-band order, as the screened search), the narrow-band order's
-    first when none is finite.
+def _pick_worst(dam, M, mean, sn, T, method, methods):
+    """The worst probe of one configuration from its probes' damages ``dam`` ``{method:
+    (P,)}``: the largest finite damage of ``method`` (ties: the first in decreasing
+    narrow-band order, as the screened search), the narrow-band order's first when none is
+    finite; ``(worst, its damage, {method: damage or None})``.
     """
     from fatigue_node.spectral import spectral_damage_vectors
-    dam = spectral_damage_vectors(M, T, sn, mean, tuple(dict.fromkeys(methods)))
     primary = dam[method]
     finite = ~np.isnan(primary)
-    top = np.flatnonzero(finite & (primary == np.max(primary[finite]))) if finite.any() \
-        else np.arange(primary.size)
-    if top.size == 1:
-        worst = int(top[0])
+    if finite.all():                            # the usual case: one largest
+        worst = int(np.argmax(primary))
+        top = np.flatnonzero(primary == primary[worst])
     else:
+        top = np.flatnonzero(finite & (primary == np.max(primary[finite]))) if finite.any() \
+            else np.arange(primary.size)
+        worst = int(top[0])
+    if top.size > 1:
         nb = _narrow_band_screen(M, mean, sn, T)
         order = np.argsort(-nb, kind='stable')
         worst = int(order[np.isin(order, top)][0])
@@ -876,7 +1270,7 @@ def _worst_closed_form(M, mean, sn, T, method, methods):
 
 
 def _worst_screened(M, mean, sn, T, method, methods):
-    """As :func:`_worst_closed_form` for the curves FLife's closed forms cannot express
+    """As :func:`_worst_scaled_many` for the curves FLife's closed forms cannot express
     (knee, SWT): FLife's density integrals one probe at a time, on the probes in decreasing
     narrow-band order until the narrow band (an upper bound of the methods, with a factor 2
     to spare: :data:`SCREEN_FACTOR`) falls below the largest damage found.

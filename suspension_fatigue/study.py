@@ -426,6 +426,11 @@ def _run_scenario(task) -> List[Dict[str, Any]]:
     for method in methods:
         evaluators = [scenario_evaluator(method, tree, s, coupled) for s in scenarios]
         for mount in mounts:
+            if all(hasattr(e, 'evaluate_many') for e in evaluators):
+                # every placement at once (spectral: the damages evaluated together)
+                each = [e.evaluate_many(placements, mount) for e in evaluators]
+                rows.extend(r for group in zip(*each) for r in group)
+                continue
             for placement in placements:
                 for evaluate in evaluators:        # road classes inner: shared spectra
                     rows.append(evaluate(placement, mount))
@@ -613,16 +618,41 @@ class _SpectralScenario:
         self._cache = _process_spectral_cache()
         self._validated: Dict[MountVariant, Any] = {}
 
+    #: The sections the spectral path reads (the others are not validated per evaluator).
+    SECTIONS = ('road_profile', 'vehicle_sim', 'mount_force', 'fatigue')
+
+    def _base(self, placement: Placement, mount: MountVariant):
+        """``(validated parameters, their cache keys)`` of a mount variant: validated once
+        (``params_from_tree`` of the spectral path's sections), keyed once
+        (:func:`~suspension_fatigue.spectral.section_keys`, which leave the placement out).
+        """
+        from .config import PipelineParams, params_from_tree
+        from .spectral import mount_keys, section_keys
+        hit = self._validated.get(mount)
+        if hit is None:
+            tree = _config_tree(self.tree, self.scenario, placement, mount)
+            first = next(iter(self._validated.values()), None)
+            if first is None:
+                base = params_from_tree(tree, nodes=self.SECTIONS)
+                keys = section_keys(base)
+            else:
+                # a further mount variant of this scenario: a variant overrides mount_force
+                # alone, so only that section is validated again (with the road section it
+                # is reconciled with: the time step), the others are the first variant's
+                part = params_from_tree(tree, nodes=('road_profile', 'mount_force'))
+                base = PipelineParams(dict(first[0].sections, mount_force=part['mount_force']),
+                                      part.source, part.raw)
+                keys = dict(first[1], **mount_keys(base, first[1]['vehicle']))
+            hit = self._validated[mount] = (base, keys)
+        return hit
+
     def params(self, placement: Placement, mount: MountVariant):
         """The validated parameters of a configuration: validated once per mount variant
         (``params_from_tree``), then the placement's ``location`` / ``location_xyz`` set in a
         copy (the only keys a placement changes, checked values).
         """
-        from .config import PipelineParams, params_from_tree
-        base = self._validated.get(mount)
-        if base is None:
-            base = params_from_tree(_config_tree(self.tree, self.scenario, placement, mount))
-            self._validated[mount] = base
+        from .config import PipelineParams
+        base = self._base(placement, mount)[0]
         mp = dict(base['mount_force'], location=placement.location)
         if placement.xyz is not None:
             mp['location_xyz'] = tuple(float(v) for v in placement.xyz)
@@ -630,16 +660,28 @@ class _SpectralScenario:
         return PipelineParams(sections, base.source, base.raw)
 
     def __call__(self, placement: Placement, mount: MountVariant) -> Dict[str, Any]:
-        from .spectral import evaluate_spectral
-        p = self.params(placement, mount)
-        row = evaluate_spectral(p, placement, mount, coupled=self.coupled,
-                                methods=self.methods, cache=self._cache)
-        check = row.pop('quasi_static_check', None)
-        if check is not None:
-            row.setdefault('validity', {})['quasi_static'] = quasi_static_flag(check)
-        row['component_rms_acceleration_m_s2'] = row.get('rms_component_acceleration_m_s2')
-        row['method'] = 'spectral'
-        return row
+        return self.evaluate_many([placement], mount)[0]
+
+    def evaluate_many(self, placements: Sequence[Placement],
+                      mount: MountVariant) -> List[Dict[str, Any]]:
+        """The rows of several placements of one mount variant (``[self(p, mount) for p in
+        placements]``, the same rows), their closed-form damages evaluated together
+        (:func:`~suspension_fatigue.spectral.evaluate_spectral_many`).
+        """
+        from .spectral import evaluate_spectral_many
+        if not placements:
+            return []
+        keys = self._base(placements[0], mount)[1]
+        rows = evaluate_spectral_many([(self.params(p, mount), p, mount) for p in placements],
+                                      coupled=self.coupled, methods=self.methods,
+                                      cache=self._cache, keys=keys)
+        for row in rows:
+            check = row.pop('quasi_static_check', None)
+            if check is not None:
+                row.setdefault('validity', {})['quasi_static'] = quasi_static_flag(check)
+            row['component_rms_acceleration_m_s2'] = row.get('rms_component_acceleration_m_s2')
+            row['method'] = 'spectral'
+        return rows
 
 
 _SPECTRAL_CACHE: List[Any] = []
@@ -653,6 +695,22 @@ def _process_spectral_cache():
         from .spectral import SpectralCache
         _SPECTRAL_CACHE.append(SpectralCache())
     return _SPECTRAL_CACHE[0]
+
+
+def reset_spectral_cache() -> None:
+    """Empty the process's spectral cache (what :func:`_process_spectral_cache` holds): the
+    next spectral evaluation computes everything from its parameters again (benches: a cold
+    start without a new process).
+    """
+    _SPECTRAL_CACHE.clear()
+
+
+def clear_spectral_scenarios() -> None:
+    """Forget what the process's spectral cache holds per scenario (road, speed, grid, the
+    responses on it), keeping the vehicle and mount-set models (benches: a new scenario).
+    """
+    if _SPECTRAL_CACHE:
+        _SPECTRAL_CACHE[0].clear_scenarios()
 
 
 def _dirlik_scenario(tree, scenario: Scenario, coupled: bool) -> _SpectralScenario:

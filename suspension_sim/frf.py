@@ -175,6 +175,46 @@ class ModalFRF:
             out[i] = H
         return out
 
+    def factor_response(self, f_hz, factor) -> np.ndarray:
+        """``H(j 2 pi f) L(f)`` of shape (p, nf, r) for an input factor ``factor`` (nf, m, r)
+        (e.g. the road's, ``S_u = L L^H``), output axis first, without forming ``H``: ``Cm
+        diag(1 / (j w - lambda)) (Bm L) + D L`` (the rates folded in: ``Bm = Bm0 + j w Bm1``),
+        ``p n nf r + n m nf r`` multiply-adds instead of ``p n nf m``. Equal to ``H(f) @ L``
+        to rounding; solved per frequency when not modal.
+        """
+        f = _frequencies(f_hz)
+        L = np.asarray(factor)
+        m = len(self.input_names)
+        if L.ndim != 3 or L.shape[0] != f.size or L.shape[1] != m:
+            raise ParameterError('factor', f'an input factor ({f.size}, {m}, r)',
+                                 f'shape {L.shape}')
+        nf, _, r = L.shape
+        if not self.modal:
+            return np.ascontiguousarray((self(f) @ L).transpose(1, 0, 2))
+        jw = 2j * np.pi * f
+        Lt = np.ascontiguousarray(L.transpose(1, 0, 2)).reshape(m, nf * r)   # (m, nf r)
+        jwr = np.repeat(jw, r)
+
+        Lv = Lt.view(np.float64)                                           # (m, 2 nf r)
+
+        def product(B):                     # B L, a real B on the real and imaginary parts
+            if np.isrealobj(B):
+                return (B @ Lv).view(complex)
+            return B @ Lt
+
+        def through(B0, B1):                # (B0 + j w B1) L, (rows, nf r)
+            out = product(B0)
+            if B1 is not None and B1.any():
+                out += product(B1) * jwr
+            return out
+        res = 1.0 / (jw[None, :] - self.eigenvalues[:, None])            # (n, nf)
+        X = through(self._Bm0, self._Bm1).reshape(-1, nf, r)
+        X *= res[:, :, None]
+        Y = self._Cm @ X.reshape(X.shape[0], nf * r)
+        if self._D0.any() or (self._D1 is not None and self._D1.any()):
+            Y += through(self._D0, self._D1)
+        return Y.reshape(-1, nf, r)
+
 
 def _modal_sum(r: np.ndarray, Cm: np.ndarray, Bm: np.ndarray) -> np.ndarray:
     """``Cm diag(r_f) Bm`` for every row ``r_f`` of ``r`` (nf, n): (nf, p, m), as one matrix

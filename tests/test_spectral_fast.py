@@ -148,3 +148,111 @@ def test_placement_quadratic_forms_equal_the_direct_route():
             np.testing.assert_allclose(a['moments'][j], b['moments'][j], rtol=1e-10)
     assert any(not isinstance(v, int) for v in forms.forms.values())
     assert all(isinstance(v, int) for v in direct.forms.values())
+
+
+def test_equivalent_psd_from_force_weights_equals_the_factor_form():
+    """The cross-spectral route (weights once per stress model, the forces' cross-spectra
+    per configuration) against the stress factors ``H F L`` squared: equal to rounding of the
+    force terms, on random forces and on near-cancelling ones (a probe whose stress is the
+    difference of two large, nearly equal force terms).
+    """
+    from fatigue_node.spectral_stress import (equivalent_psd_from_factor,
+                                              equivalent_psd_from_force_weights,
+                                              force_psd_weights,
+                                              stress_factor_from_force_factor)
+    rng = np.random.default_rng(11)
+    P, F, nf, r = 7, 12, 50, 2
+    H = rng.normal(size=(P, 3, F)) * 1e4
+    H[0, :, 1] = -H[0, :, 0] * (1 + 1e-6)           # probe 0: forces 0 and 1 nearly cancel
+    H[0, :, 2:] = 0.0
+    FL = rng.normal(size=(F, nf, r)) + 1j * rng.normal(size=(F, nf, r))
+    FL[1] = FL[0]
+    K = stress_factor_from_force_factor(H, FL)
+    for method, comp in (('signed_von_mises', None), ('component', 'sxy')):
+        ref = equivalent_psd_from_factor(K, method, comp)                 # (nf, P)
+        G = equivalent_psd_from_force_weights(force_psd_weights(H, method, comp), FL)
+        assert G.shape == (P, nf)
+        # scale of each probe's force terms: sum over forces of |H_pj FL_j|^2
+        terms = np.einsum('pcj,jfr->pf', H ** 2, np.abs(FL) ** 2)
+        np.testing.assert_allclose(G, ref.T, rtol=0, atol=1e-13 * terms.max())
+        np.testing.assert_allclose(G[1:], ref.T[1:], rtol=1e-11)
+        np.testing.assert_allclose(G[0], ref.T[0], rtol=1e-3)  # 1e-6 cancellation: 1e-16/1e-12
+
+
+def test_factor_response_equals_the_formed_response():
+    """``ModalFRF.factor_response`` (the modal sum applied to a factor) equals ``H(f) L``
+    for the vehicle (rate inputs folded in, feedthrough terms) and a non-modal fallback.
+    """
+    from suspension_fatigue.config import params_from_tree
+    from suspension_sim.frf import ModalFRF
+    from suspension_sim.vehicle import build_vehicle_model, model_corners
+    p = params_from_tree({})
+    veh = dict(p['vehicle_sim'])
+    corners = model_corners(veh['model'])
+    frf = ModalFRF(build_vehicle_model(veh), ([f'z_{c}' for c in corners],
+                                              [f'zd_{c}' for c in corners]),
+                   ['body_heave_acc', 'body_pitch', 'tire_force_fl', 'susp_deflection_rr'])
+    rng = np.random.default_rng(3)
+    f = np.geomspace(0.2, 40.0, 60)
+    shape = (f.size, len(corners), 2)
+    L = rng.normal(size=shape) + 1j * rng.normal(size=shape)
+    ref = np.transpose(frf(f) @ L, (1, 0, 2))
+    got = frf.factor_response(f, L)
+    for i in range(ref.shape[0]):
+        np.testing.assert_allclose(got[i], ref[i], rtol=1e-9, atol=1e-12 * np.abs(ref[i]).max())
+    frf.modal = False                                           # the per-frequency solve
+    np.testing.assert_allclose(frf.factor_response(f, L), ref, rtol=1e-9,
+                               atol=1e-12 * np.abs(ref).max())
+
+
+def test_section_keys_and_scenario_reset_keep_the_numbers():
+    """Precomputed section keys (the study evaluator's) give the same spectra as keys
+    computed per call; two placements of a mount set share one component but not their
+    spectra; ``clear_scenarios`` forgets the scenario's tables and recomputes the same row.
+    """
+    from suspension_fatigue.config import params_from_tree
+    from suspension_fatigue.spectral import SpectralCache, evaluate_spectral, section_keys
+    a = params_from_tree({'mount_force': {'location': 'corner'}})
+    xyz = [0.2, 0.1, 0.45]
+    b = params_from_tree({'mount_force': {'location': 'custom', 'location_xyz': xyz}})
+    keys = section_keys(a)
+    assert keys == section_keys(b)                 # the placement is not in the keys
+    cache, fresh = SpectralCache(), SpectralCache()
+    ra, rb = (evaluate_spectral(p, cache=cache, keys=keys) for p in (a, b))
+    assert len(cache.spectra) == 2 and ra['damage'] != rb['damage']
+    for p, row in ((a, ra), (b, rb)):
+        ref = evaluate_spectral(p, cache=fresh)
+        assert row['damage'] == pytest.approx(ref['damage'], rel=1e-12)
+        assert row['mount_deflection_3sigma_m'] == pytest.approx(
+            ref['mount_deflection_3sigma_m'], rel=1e-12)
+    cache.clear_scenarios()
+    assert not cache.spectra and not cache.vehicle_roads and cache.vehicle_models
+    again = evaluate_spectral(b, cache=cache, keys=keys)
+    assert again['damage'] == rb['damage'] and again['worst_probe'] == rb['worst_probe']
+
+
+def test_evaluate_many_equals_one_configuration_at_a_time():
+    """The study evaluator's batch (``evaluate_many``: the placements' modal factors, PSDs
+    and closed-form damages computed together) gives the rows of one call per placement, on
+    preset and custom placements (the knee curve's screened search included).
+    """
+    from suspension_fatigue import study
+    from suspension_fatigue.config import params_from_tree
+    placements = [study.Placement(n, n) for n in study.THESIS_LOCATIONS] + [
+        study.Placement('p', 'custom', (0.3, -0.1, 0.45))]
+    for fatigue in ({}, {'sn_extension': 'haibach'}):
+        tree = params_from_tree({'fatigue': fatigue}).as_tree()
+        sc = study.Scenario('C', 45.0, 1)
+        mount = study.MountVariant('default')
+        many = study.scenario_evaluator('spectral', tree, sc).evaluate_many(placements, mount)
+        study.reset_spectral_cache()
+        one = [study.scenario_evaluator('spectral', tree, sc)(p, mount) for p in placements]
+        study.reset_spectral_cache()
+        for a, b in zip(many, one):
+            assert a['worst_probe'] == b['worst_probe'] and a['placement'] == b['placement']
+            for key in ('damage', 'life_hours', 'equivalent_amplitude_mpa',
+                        'mount_deflection_3sigma_m', 'rms_component_acceleration_m_s2',
+                        'rms_point_acceleration_m_s2', 'rms_stress_mpa'):
+                assert a[key] == pytest.approx(b[key], rel=1e-12), key
+            assert a['damage_by_method'].keys() == b['damage_by_method'].keys()
+            assert a['validity']['quasi_static'] == b['validity']['quasi_static']
