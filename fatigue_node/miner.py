@@ -370,9 +370,9 @@ class MinerDamage:
             row, col = np.argwhere(~np.isfinite(s))[0]
             raise BlockError('stress', 'finite values',
                              f'{s[row, col]} at probe {self.probe_names[col]!r}, sample {row}')
-        return self._process_checked(s)
+        return self.process_checked(s)
 
-    def _process_checked(self, s: np.ndarray) -> np.ndarray:
+    def process_checked(self, s: np.ndarray) -> np.ndarray:
         """:meth:`process` for a finite ``(n, P)`` float array (checked by the caller)."""
         if self.final is not None:
             raise StateError('MinerDamage.process: the stream has been finished')

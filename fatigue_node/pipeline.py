@@ -199,7 +199,7 @@ class FatigueStage:
         self.last_t: Optional[float] = None
         self._last_stress: Optional[tuple] = None      # (forces block, stress (n, P))
         self._last_stress_block: Optional[Block] = None
-        self.last_provisional = np.zeros(len(self.probe_names))
+        self._provisional: Optional[np.ndarray] = np.zeros(len(self.probe_names))
 
     # -- streaming --------------------------------------------------------------------------
     @property
@@ -275,6 +275,17 @@ class FatigueStage:
             Wrong channels, non-finite values, wrong time step, or samples already processed
             (overlap). The state is unchanged when it raises.
         """
+        return self._process(forces_block, row=True)
+
+    def advance(self, forces_block: Block) -> None:
+        """:meth:`process` without the damage row (an offline run that keeps no rows): the
+        same stress, counting and Miner accounting, so the same state and summary, without the
+        provisional damage of the residue at every block (:attr:`last_provisional` is then
+        computed when asked).
+        """
+        self._process(forces_block, row=False)
+
+    def _process(self, forces_block: Block, row: bool) -> Optional[Block]:
         self._check_block(forces_block)
         stress = self._stress(forces_block)
         event = self.continuity.check(forces_block)
@@ -286,13 +297,26 @@ class FatigueStage:
             self.first_t = float(forces_block.t[0])
         self.last_t = float(forces_block.t[-1])
         # finite (n, P): checked above. Closed damage, then the provisional ('half') damage.
-        closed, prov = self.miner.process_checked_provisional(stress)
+        if row:
+            closed, prov = self.miner.process_checked_provisional(stress)
+        else:
+            self.miner.process_checked(stress)
+            prov = None
         if self.welch is not None:
             self.welch.process(stress)
-        self.last_provisional = prov
+        self._provisional = prov
         self._last_stress = (forces_block, stress)
         self._last_stress_block = None
-        return self._row(self.last_t, closed, prov)
+        return self._row(self.last_t, closed, prov) if row else None
+
+    @property
+    def last_provisional(self) -> np.ndarray:
+        """Damage per probe if the stream ended after the last block, residue as half cycles
+        (the last row's provisional damage) [-].
+        """
+        if self._provisional is None:
+            self._provisional = self.miner.provisional('half')
+        return self._provisional
 
     @property
     def last_stress_block(self) -> Optional[Block]:
@@ -399,4 +423,4 @@ class FatigueStage:
         self.gap_events = list(state['gap_events'])
         self.first_t = state['first_t']
         self.last_t = state['last_t']
-        self.last_provisional = np.asarray(state['last_provisional'], dtype=float)
+        self._provisional = np.asarray(state['last_provisional'], dtype=float)

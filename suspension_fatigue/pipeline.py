@@ -98,27 +98,38 @@ class OfflinePipeline:
             block = self.mounts.process(block)
         return block
 
-    def _downstream(self, forces: Block) -> Block:
+    def _downstream(self, forces: Block, row: bool = True) -> Optional[Block]:
         self._keep('mount_forces', forces)
-        damage = self.fatigue.process(forces)
-        self._keep('damage', damage)
+        if not row:
+            # no damage row wanted: the same state without the row's provisional damage
+            # (FatigueStage.advance)
+            self.fatigue.advance(forces)
+            damage = None
+        else:
+            damage = self.fatigue.process(forces)
+            self._keep('damage', damage)
         if 'stress' in self.keep and self.fatigue.last_stress_block is not None:
             self.blocks['stress'].append(self.fatigue.last_stress_block)
         return damage
 
-    def feed(self, block: Block) -> Block:
-        """Process one block of the ``start`` stream; return the damage block."""
-        return self._downstream(self._upstream(block))
+    def feed(self, block: Block, row: bool = True) -> Optional[Block]:
+        """Process one block of the ``start`` stream; return the damage block (``row``), or
+        None without making it (the same state: :meth:`FatigueStage.advance`).
+        """
+        return self._downstream(self._upstream(block), row=row)
 
     def run(self, blocks: Iterable[Block],
             progress: Optional[Callable[[float], None]] = None) -> PipelineResult:
         """Feed every block, finish the fatigue stage and return the result.
 
-        Each block goes through :meth:`feed`, as a node would process it: the same
-        operations on the same blocks, so the same numbers.
+        Each block goes through the stages as a node would process it: the same operations on
+        the same blocks, so the same numbers; the damage rows (the node's ``fatigue/damage``
+        messages) are made only when ``'damage'`` is kept (:meth:`FatigueStage.advance`
+        otherwise: the same state and summary).
         """
+        rows = 'damage' in self.keep
         for block in blocks:
-            self.feed(block)
+            self.feed(block, row=rows)
             if progress is not None:
                 progress(float(block.t[-1]))
         return self.finish()

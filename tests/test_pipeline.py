@@ -93,6 +93,23 @@ def test_run_equals_feeding_block_by_block():
                                   np.vstack([d.samples for d in b.blocks['damage']]))
 
 
+def test_run_without_damage_rows_gives_the_same_summary():
+    """run() keeping no damage rows (FatigueStage.advance: no provisional damage per block)
+    ends in the same summary, bit for bit, as with the rows; the provisional damage, asked
+    mid-stream, equals the one the rows carried.
+    """
+    p = _params(2.0, block_size=250)
+    rows = OfflinePipeline(p, 'road', keep=('damage',)).run(road_blocks(p))
+    lean = OfflinePipeline(p, 'road').run(road_blocks(p))
+    assert json.dumps(lean.summary, sort_keys=True) == json.dumps(rows.summary, sort_keys=True)
+    a, b = OfflinePipeline(p, 'road'), OfflinePipeline(p, 'road')
+    for block in road_blocks(p):
+        a.feed(block)                                  # the rows' path
+        assert b.feed(block, row=False) is None        # run()'s path without rows
+        np.testing.assert_allclose(b.fatigue.last_provisional, a.fatigue.last_provisional,
+                                   rtol=1e-12, atol=0)
+
+
 def test_run_raises_a_bad_block_after_the_blocks_before_it():
     """An error in block k+1 surfaces once the blocks before it are counted."""
     from msg_tools.blocks import Block
