@@ -48,9 +48,9 @@ class OfflinePipeline:
                  stress_model=None):
         if start not in START_POINTS:
             raise ParameterError('--from', 'one of ' + ', '.join(START_POINTS), start)
-        # BLAS runs with the process's own thread setting, as the nodes build theirs: the
-        # same machine and setting round alike, so a replay matches the live run bit for bit
-        # (docs/performance.md, "suspension_sim": what the thread count changes).
+        # BLAS runs with the process's thread setting: one thread in the command line and in
+        # every node process (msg_tools/blas.py), so a replay matches the live run bit for bit
+        # (docs/architecture.md: what the thread count changes).
         self._build(params, start, keep, stress_model)
 
     def _build(self, params, start, keep, stress_model):

@@ -98,8 +98,8 @@ def run_one_process(params, out_dir: Optional[Path], progress: Optional[Callable
     ``domain_id``: the DDS domain to join on purpose; None: the user's ``ROS_DOMAIN_ID`` if set,
     else a private domain no one else on the host uses (held for the run).
 
-    BLAS runs with the process's thread setting (``OPENBLAS_NUM_THREADS``), as in the node
-    processes and the replay, so they round alike (docs/performance.md, "suspension_sim").
+    BLAS runs with the process's thread setting: one thread under the command line, as in the
+    node processes and the replay, so they round alike (msg_tools/blas.py).
     """
     from msg_tools.domain import resolve_domain
     with resolve_domain(domain_id) as lease:
