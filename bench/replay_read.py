@@ -4,9 +4,9 @@ Usage: ``python bench/replay_read.py BAG`` (a directory written by ``suspension-
 Prints the CPU (``time.thread_time``, min of 7) of ``list(bag_blocks(BAG,
 '/vehicle/body_motion'))`` (the chunks' message indexes read with the ``mcap`` library's record
 parsers, numpy-view CDR decoding, ``from_block``) and of the peer: the ``rosbags`` package's
-``AnyReader`` with its own CDR deserializer and the same ``from_block``; their ratio; the wall time (min of 9) of
-``replay_bag(BAG, recorded_params(BAG), start='body_motion')`` and the share of it spent
-reading. Last line: one JSON object.
+``AnyReader`` with its own CDR deserializer and the same ``from_block``; their ratio; the
+wall time (min of 9) of ``replay_bag(BAG, recorded_params(BAG), start='body_motion')`` and the
+share of it spent reading. Last line: one JSON object.
 """
 from __future__ import annotations
 

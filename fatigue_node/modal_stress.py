@@ -187,6 +187,9 @@ class ModalStressModel(StressModel):
     def __init__(self, H, probe_names, force_channels, basis: ModalBasis, *,
                  damping_ratio: float, dt: float, kt=1.0, probe_xy=None,
                  natural_frequency_hz: Optional[float] = None, source: str = 'matrix'):
+        # scipy.signal (lfilter) imported with the model, not at the module's import (~1 s of
+        # every command's start-up) nor inside the first block's callback
+        import scipy.signal  # noqa: F401
         super().__init__(H, probe_names, force_channels, kt=kt, probe_xy=probe_xy,
                          natural_frequency_hz=natural_frequency_hz, source=source)
         if not (np.isfinite(damping_ratio) and 0 < damping_ratio <= 1):
@@ -272,7 +275,7 @@ class ModalStressModel(StressModel):
         r = np.empty((n, K))
         if K == 0 or n == 0:
             return r
-        import scipy.signal     # here, not at import: ~1 s of every command's start-up
+        import scipy.signal     # loaded by __init__: a lookup here
         p = chunked_product(f, self._gamma)                   # (n, K) modal forces
         zi = self._zi
         if zi is None:           # quasi-static equilibrium with the first sample

@@ -313,6 +313,10 @@ class ImuMotionStage:
     output_channels = BODY_MOTION_CHANNELS
 
     def __init__(self, params, component_cg=None):
+        # scipy.signal (the FIR design and filters) is imported here, with the stage, not at
+        # the module's import (~1 s of every command's start-up) nor at the first message
+        # (a second inside the node's first callback overruns the IMU subscription's queue).
+        import scipy.signal  # noqa: F401
         p = IMU_MOTION_SCHEMA.validate(dict(params))
         self.params = p
         self.dt = float(p['dt'])

@@ -261,6 +261,10 @@ class FOHSimulator:
         self.x: Optional[np.ndarray] = None
         self.u_last: Optional[np.ndarray] = None
         self.modal = modal_form(self.discrete) if fast else None
+        if self.modal is not None and not self.modal.seg_max:
+            # its per-mode lfilter path: scipy.signal imported with the simulator, not at the
+            # module's import (~1 s of every command's start-up) nor inside a block's callback
+            import scipy.signal  # noqa: F401
         self._columns_checked: set = set()         # (columns, width) pairs already validated
         self._pow: Optional[np.ndarray] = None     # scan tables lam^t, lam^-t (modal path)
         self._ipow: Optional[np.ndarray] = None
@@ -460,7 +464,7 @@ class FOHSimulator:
                     xi = md.lam * seg[-1] + md.Gp @ u[s0 + n - 1]
             xi_last = seg[-1]
         else:
-            import scipy.signal     # here, not at import: ~1 s of every command's start-up
+            import scipy.signal     # loaded by __init__ for this path: a lookup here
             XI = np.empty((k, md.lam.size), dtype=complex)
             H = (u[:-1, md.in_cols] @ md.Gpi).view(complex) if md.in_cols is not None \
                 else np.zeros((k - 1, md.lam.size), dtype=complex)
