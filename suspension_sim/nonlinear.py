@@ -20,18 +20,20 @@ and rebound force-velocity tables. Wheels and suspension forces are vertical (wo
 body x, y are held (vertical forces do not move them), yaw is free (no yaw torque is
 applied: only the gyroscopic coupling).
 
-Simulation (:class:`NonlinearSimulator`): ``x' = A_r x + B_r s + c_r + g(x)`` with ``(A_r, B_r,
-c_r)`` the exact affine model of the current regime ``r`` (which tyres touch the road, which
-stops are engaged; :meth:`NonlinearModel.affine`) and ``g`` the smooth remainder (angles,
-tables). Within a regime each step is the exact discretisation of the affine part (road
-elevation linear between samples, its slope ``s`` constant) plus the remainder linear
-between samples (exponential trapezoidal rule, implicit): solved for a whole window of
-samples at once by waveform relaxation (scan, evaluate ``g`` vectorised, rescan until the
-states change by less than ``rtol``). Regime changes (lift-off, touch-down, stop contact)
-are located inside the step (the regime's affine ODE with the remainder held, solved exactly
-as its Taylor series: the exactly affine switching functions become polynomials in time,
-whose first root is found by Newton's method) and the step is finished in the new regime;
-the window is cut a few samples past the change and the next one starts after the step.
+Simulation (:class:`NonlinearSimulator`): ``x' = A_r x + B_r s + c_r + g(x)`` with
+``(A_r, B_r, c_r)`` the exact affine model of the current regime ``r`` (which tyres touch
+the road, which stops are engaged, which side a tabled damper is on: bump or rebound, each
+with its own slope; :meth:`NonlinearModel.affine`) and ``g`` the smooth remainder (angles,
+the tables' departure from the regime's lines). Within a regime each step is the exact
+discretisation of the affine part (road elevation linear between samples, its slope ``s``
+constant) plus the remainder linear between samples (exponential trapezoidal rule,
+implicit): solved for a whole window of samples at once by waveform relaxation (scan,
+evaluate ``g`` vectorised, rescan until the states change by less than ``rtol``). Regime
+changes (lift-off, touch-down, stop contact, a damper's zero velocity) are located inside
+the step (the regime's affine ODE with the remainder linear in time, solved exactly as its
+Taylor series: the affine switching functions become polynomials in time, whose first root
+is found by Newton's method) and the step is finished in the new regime; the window is cut
+a few samples past the change and the next one starts after the step.
 Block-invariant (the discrete solution does not depend on the windows), explicit JSON
 state. docs/vehicle.md, "Nonlinear vehicle".
 """
@@ -316,75 +318,93 @@ class _Regime:
 
     def __init__(self, model, regime, dt):
         A, B, c = model.affine(regime)
-        n, m = A.shape[0], B.shape[1]
-        ms = m + 1
-        Mx = np.zeros((n + ms + 2 * n,) * 2)
-        Mx[:n, :n] = A * dt
-        Mx[:n, n:n + ms] = np.column_stack([B, c]) * dt
-        Mx[:n, n + ms:n + ms + n] = np.eye(n) * dt
-        Mx[n + ms:n + ms + n, n + ms + n:] = np.eye(n)
-        E = scipy.linalg.expm(Mx)
+        n = A.shape[0]
         self.A, self.B, self.c = A, B, c
         self.dt = dt
+        self.n = n
         self.taylor = _taylor_matrices(A, dt, model.state_units)
-        self.PhiT = np.ascontiguousarray(E[:n, :n].T)
-        self.GsT = np.ascontiguousarray(E[:n, n:n + ms].T)
-        G1 = E[:n, n + ms:n + ms + n]
-        G2 = E[:n, n + ms + n:]
+        Phi, Gs, G1, G2 = _discretise(A, np.column_stack([B, c]), dt, model.state_units)
+        self.PhiT = np.ascontiguousarray(Phi.T)
+        self.GsT = np.ascontiguousarray(Gs.T)
         self.G0T = np.ascontiguousarray((G1 - G2).T)
         self.G1T = np.ascontiguousarray(G2.T)
-        # complex Schur form Phi = Z T Z^H: the recurrence x[j] = Phi x[j-1] + d[j] as n
-        # first-order filters run from the last Schur coordinate up (always exists, stable)
-        T, Z = scipy.linalg.schur(E[:n, :n], output='complex')
-        self.T, self.Z, self.Zc = T, Z, np.ascontiguousarray(Z.conj())
-        self.ZT = np.ascontiguousarray(Z.T)
-        self.den = [np.array([1.0, -T[i, i]]) for i in range(n)]
+        self._schur = None
         # diagonal form when well conditioned: all modes in one scaled prefix sum
-        lam, V = np.linalg.eig(E[:n, :n])
+        lam, V = np.linalg.eig(Phi)
         self.modal = None
         rate = np.abs(np.log(lam)).max() if np.all(lam != 0) else np.inf
-        if np.isfinite(np.linalg.cond(V)) and np.linalg.cond(V) < MODAL_MAX_COND and \
-                rate * NonlinearSimulator.MAX_WINDOW < 300.0:
-            W = np.linalg.inv(V)
-            j = np.arange(1, NonlinearSimulator.MAX_WINDOW + 1)[:, None]
-            self.modal = (np.ascontiguousarray(W.T), np.ascontiguousarray(V.T),
-                          lam ** j, lam ** (-j))
+        if rate * NonlinearSimulator.MAX_WINDOW < 300.0:
+            try:
+                W = np.linalg.inv(V)
+            except np.linalg.LinAlgError:
+                W = None
+            # the condition number (1-norm) from the inverse made anyway
+            cond = np.abs(V).sum(axis=0).max() * np.abs(W).sum(axis=0).max() \
+                if W is not None else np.inf
+            if np.isfinite(cond) and cond < MODAL_MAX_COND:
+                self.modal = (np.ascontiguousarray(W.T), np.ascontiguousarray(V.T))
+                self._log_lam = np.log(lam)
+                self._pw = np.empty((0, n), dtype=complex)
+                self._ipw = self._pw
+        self._Phi = Phi
+
+    def schur(self):
+        """The complex Schur form ``Phi = Z T Z^H`` (made on first use): the recurrence
+        ``x[j] = Phi x[j-1] + d[j]`` as n first-order filters run from the last Schur
+        coordinate up (always exists, stable).
+        """
+        if self._schur is None:
+            T, Z = scipy.linalg.schur(self._Phi, output='complex')
+            self._schur = (T, np.ascontiguousarray(Z.conj()), np.ascontiguousarray(Z.T),
+                           [np.array([1.0, -T[i, i]]) for i in range(self.n)])
+        return self._schur
 
     def scan(self, x0, drive):
         """States ``x[1..L]`` of ``x[j] = Phi x[j-1] + drive[j-1]`` from ``x0``, (L, n)."""
         L, n = drive.shape
         if self.modal is not None:
-            WT, VT, pw, ipw = self.modal
+            WT, VT = self.modal
+            if self._pw.shape[0] < L:
+                # lam^j, lam^-j for j = 1..L as exponentials (a complex power is ten times
+                # slower), made as far as the windows reach
+                K = min(max(L, 2 * self._pw.shape[0], 32), NonlinearSimulator.MAX_WINDOW)
+                jl = np.arange(1, K + 1)[:, None] * self._log_lam
+                self._pw, self._ipw = np.exp(jl), np.exp(-jl)
+            pw, ipw = self._pw, self._ipw
             e = drive @ WT
             e *= ipw[:L]
             np.cumsum(e, axis=0, out=e)
             e += x0 @ WT
             e *= pw[:L]
             return (e @ VT).real
-        e = drive @ self.Zc
-        xi0 = x0 @ self.Zc
+        T, Zc, ZT, den = self.schur()
+        e = drive @ Zc
+        xi0 = x0 @ Zc
         Xi = np.empty((L + 1, n), dtype=complex)
         Xi[0] = xi0
-        T = self.T
         for i in range(n - 1, -1, -1):
             inp = e[:, i]
             if i < n - 1:
                 inp = inp + Xi[:-1, i + 1:] @ T[i, i + 1:]
-            Xi[1:, i], _ = scipy.signal.lfilter(_ONE, self.den[i], inp,
-                                                zi=[T[i, i] * xi0[i]])
-        return (Xi[1:] @ self.ZT).real
+            Xi[1:, i], _ = scipy.signal.lfilter(_ONE, den[i], inp, zi=[T[i, i] * xi0[i]])
+        return (Xi[1:] @ ZT).real
 
     def affine_rate(self, X, S):
         return X @ self.A.T + S @ self.B.T + self.c
 
-    def series(self, x, b, span):
-        """``(U, span)``: the Taylor coefficient vectors of ``y' = A y + b`` from ``x`` over
-        ``span <= dt`` (:func:`_taylor`), from the matrices made once for the regime.
+    def series(self, x, b, span, b1=None):
+        """``(U, span)``: the Taylor coefficient vectors of ``y' = A y + b + b1 t`` from ``x``
+        over ``span <= dt`` (:func:`_taylor`), from the matrices made once for the regime
+        (``P_k = dt^k / k! A^(k-1)``; the ``b1`` terms ``dt^k / k! A^(k-2) b1 = P_(k-1) b1
+        dt / k``).
         """
         if self.taylor is None:
-            return _taylor(self.A, x, b, span)
+            return _taylor(self.A, x, b, span, b1)
         P, k = self.taylor
         U = (P @ (self.A @ x + b)).reshape(k.size, -1)
+        if b1 is not None:
+            V = (P @ b1).reshape(k.size, -1)
+            U[1:] += V[:-1] * (self.dt / k[1:])[:, None]
         if span != self.dt:
             U *= ((span / self.dt) ** k)[:, None]
         return U, span
@@ -409,7 +429,9 @@ class NonlinearSimulator:
     EVENT_LOG = 1000
     MAX_ITER = 12
     #: samples kept past a regime change seen in an iterate (it may move by a sample or two)
-    EVENT_MARGIN = 4
+    EVENT_MARGIN = 16
+    #: velocity (m/s) a damper must pass beyond zero to change its side (rounding at rest)
+    DAMPER_DEADBAND = 1e-10
 
     def __init__(self, vehicle: NonlinearVehicle, dt: float, rtol: float = 1e-9):
         self.v = vehicle
@@ -437,12 +459,18 @@ class NonlinearSimulator:
         self.x = None          # state at the last sample
         self.z = None          # elevations at the last sample
         self.regime = None
-        self.events = 0
+        self.events = 0        # tyre and stop events
+        self.side_switches = 0  # damper side switches (tables: bump <-> rebound)
         self.k = -1            # index of the last sample
         self._r_prev = None    # (regime, remainder at the sample before the last)
         self._r_last = None    # (regime, remainder at the last sample)
+        self._ahead = None     # (regime, guessed remainders after the last event)
+        self._pending = None   # the last event state's rates are left to the next window
+        self._regular = False  # the last step was a regular one (not an event step)
         #: the last EVENT_LOG events: (time s, switching site index, new regime)
         self.event_log = []
+        #: the last EVENT_LOG damper side switches, as :attr:`event_log`
+        self.side_log = []
         self.trace = None      # a list to record (window start, iteration, change / tol)
 
     # -- regimes -----------------------------------------------------------------------------
@@ -453,15 +481,21 @@ class NonlinearSimulator:
         return d
 
     def _switch_tables(self):
-        """The switching functions as one affine map ``V = X Ax + S Au + c`` (the contact
-        force before clipping and the stop deflections are exactly affine in the states),
-        and per site: tyre or stop, the stop gaps.
+        """The switching functions as one affine map ``V = X Ax + S Au + c (+ G Ag)`` (the
+        contact force before clipping and the stop deflections are exactly affine in the
+        states; a damper side's switching function, its velocity, is the rate of a state:
+        the affine model's row, the same in every regime, plus that row of the remainder
+        ``G``), and per site: sign site (tyre or damper: 1 when positive) or stop, the stop
+        gaps, damper or not.
         """
         n, m = self.m.n_states, self.m.n_inputs
         k = len(self._sw)
         Ax, Au, c = np.zeros((n, k)), np.zeros((m, k)), np.zeros(k)
         tyre = np.zeros(k, dtype=bool)
+        damper = np.zeros(k, dtype=bool)
         bump, reb = np.full(k, np.inf), np.full(k, np.inf)
+        rate_rows = []
+        base = None
         for j, (law, qi, flow) in enumerate(self._sw):
             if isinstance(law, OneSidedLaw):
                 tyre[j] = True
@@ -470,38 +504,63 @@ class NonlinearSimulator:
                     Ax[:, j] += law.damping * flow[0]
                     Au[:, j] += law.damping * flow[1]
                     c[j] += law.damping * flow[2]
+            elif isinstance(law, DamperLaw):
+                tyre[j] = damper[j] = True
+                i = flow[1]
+                if base is None:
+                    base = self.m.affine(self._default_regime())
+                Ax[:, j], Au[:, j], c[j] = base[0][i], base[1][i], base[2][i]
+                rate_rows.append(i)
             else:
                 Ax[qi, j] = 1.0
                 bump[j], reb[j] = law.bump_gap, law.rebound_gap
         self._swt = (Ax, Au, c, tyre, bump, reb)
         self._all_tyres = bool(tyre.all())
+        self._damper = damper
+        self._dcols = np.flatnonzero(damper)
+        self._drows = np.array(rate_rows, dtype=int)
 
-    def switch_values(self, X, S):
-        """Switching functions (k, n_sw): contact force before clipping, stop clearances."""
-        Ax, Au, c = self._swt[:3]
-        return np.atleast_2d(X) @ Ax + np.atleast_2d(S) @ Au + c
+    def _default_regime(self):
+        """Tyres in contact, stops free, dampers in bump."""
+        return tuple(1 if isinstance(law, OneSidedLaw) else 0 for law, _, _ in self._sw)
 
-    def regimes_of(self, X, S):
-        """Regime codes (k, n_sw) int8 (tyre 1 contact / 0 off; stop 0 free / 1 bump /
-        2 rebound).
+    def switch_values(self, X, S, G=None, D=None):
+        """Switching functions (k, n_sw): contact force before clipping, stop clearances,
+        damper velocities (the rate of their state: from the derivatives ``D`` when given,
+        else the affine row plus the remainder ``G``).
         """
-        V = self.switch_values(X, S)
+        Ax, Au, c = self._swt[:3]
+        V = np.atleast_2d(X) @ Ax + np.atleast_2d(S) @ Au + c
+        if self._dcols.size:
+            if D is not None:
+                V[:, self._dcols] = np.atleast_2d(D)[:, self._drows]
+            elif G is not None:
+                V[:, self._dcols] += np.atleast_2d(G)[:, self._drows]
+            else:
+                raise ModelError('nonlinear vehicle: damper side switching needs the '
+                                 'remainder or the derivatives')
+        return V
+
+    def regimes_of(self, X, S, G=None, D=None, current=None):
+        """Regime codes (k, n_sw) int8 (tyre 1 contact / 0 off; stop 0 free / 1 bump /
+        2 rebound; damper 0 bump / 1 rebound); ``G``, ``D``: :meth:`switch_values`. With
+        the ``current`` regime a damper keeps its side while its velocity is within
+        ``DAMPER_DEADBAND`` of zero (at rest rounding would otherwise flip it).
+        """
+        V = self.switch_values(X, S, G, D)
         tyre, bump, reb = self._swt[3:]
         if self._all_tyres:
-            return (V > 0.0).astype(np.int8)
-        stop = np.where(V < -bump, 1, np.where(V > reb, 2, 0))
-        return np.where(tyre, V > 0.0, stop).astype(np.int8)
-
-    def _distance(self, v, regime):
-        """Signed distance of switching values ``v`` (n_sw,) to the boundary of ``regime``
-        (> 0 inside), per site.
-        """
-        tyre, bump, reb = self._swt[3:]
-        r = np.asarray(regime)
-        with np.errstate(invalid='ignore'):
-            stop = np.where(r == 1, -bump - v, np.where(r == 2, v - reb,
-                                                        np.minimum(v + bump, reb - v)))
-        return np.where(tyre, np.where(r == 1, v, -v), stop)
+            out = (V > 0.0).astype(np.int8)
+        else:
+            stop = np.where(V < -bump, 1, np.where(V > reb, 2, 0))
+            out = np.where(tyre, V > 0.0, stop).astype(np.int8)
+        if current is not None and self._dcols.size:
+            c = self._dcols
+            Vd = V[:, c]
+            eps = self.DAMPER_DEADBAND
+            out[:, c] = np.where(Vd > eps, 1, np.where(Vd < -eps, 0,
+                                                       np.asarray(current)[c][None, :]))
+        return out
 
     # -- state -------------------------------------------------------------------------------
     def get_state(self) -> dict:
@@ -509,12 +568,15 @@ class NonlinearSimulator:
                 'x': None if self.x is None else self.x.tolist(),
                 'z': None if self.z is None else self.z.tolist(),
                 'regime': None if self.regime is None else [int(r) for r in self.regime],
-                'events': int(self.events), 'k': int(self.k),
+                'events': int(self.events), 'side_switches': int(self.side_switches),
+                'k': int(self.k),
                 'r_prev': None if self._r_prev is None else
                 [list(self._r_prev[0]), self._r_prev[1].tolist()],
                 'r_last': None if self._r_last is None else
                 [list(self._r_last[0]), self._r_last[1].tolist()],
-                'event_log': [list(e) for e in self.event_log]}
+                'regular': bool(self._regular),
+                'event_log': [list(e) for e in self.event_log],
+                'side_log': [list(e) for e in self.side_log]}
 
     def set_state(self, state: dict) -> None:
         if not isinstance(state, dict) or state.get('version') != self.STATE_VERSION:
@@ -526,6 +588,7 @@ class NonlinearSimulator:
                              f'{self.dt} s')
         if state['x'] is None:
             self.x = self.z = self.regime = self._r_prev = self._r_last = None
+            self._regular = False
             self.k = -1
             return
         x = np.asarray(state['x'], dtype=float)
@@ -537,6 +600,10 @@ class NonlinearSimulator:
         self.events = int(state['events'])
         self.k = int(state['k'])
         self.event_log = [(float(t), int(j), int(r)) for t, j, r in state['event_log']]
+        self._regular = bool(state.get('regular', False))
+        # absent in states written before the damper sides were regimes
+        self.side_switches = int(state.get('side_switches', 0))
+        self.side_log = [(float(t), int(j), int(r)) for t, j, r in state.get('side_log', [])]
         rp = state['r_prev']
         self._r_prev = None if rp is None else (tuple(int(v) for v in rp[0]),
                                                 np.asarray(rp[1], dtype=float))
@@ -574,9 +641,9 @@ class NonlinearSimulator:
         if self.x is None:
             x0 = self.v.initial_state(Z[0])
             s0 = np.zeros((1, Z.shape[1]))
-            self.regime = tuple(int(r) for r in self.regimes_of(x0[None], s0)[0])
-            X[0] = x0
             D[0] = self.m.derivatives(x0[None], s0)[0]
+            self.regime = tuple(int(r) for r in self.regimes_of(x0[None], s0, D=D[:1])[0])
+            X[0] = x0
             RG[0] = self.regime
             self.x, self.z = x0, Z[0].copy()
             self.k = 0
@@ -589,6 +656,7 @@ class NonlinearSimulator:
         self._k0 = k_first
         while i < k:
             i = self._window(Z, S, X, D, RG, i, min(k, i + self.MAX_WINDOW))
+        self._ahead = None            # a guess only: not part of the state
         self.z = Z[-1].copy()
         self.k = k_first + k - 1
         return X, D, RG
@@ -616,42 +684,75 @@ class NonlinearSimulator:
             Rs = r0 + np.arange(1, L + 1)[:, None] * slope
         else:
             Rs = np.repeat(r0, L, axis=0)       # remainder at the end of each step
-        Xw = None
+        ahead = self._ahead
+        self._ahead = None
+        if ahead is not None and ahead[0] == self.regime and ahead[1].shape[0]:
+            # the last window's iterate past the event it ended on, its remainder in this
+            # regime: the first samples' guess, extrapolated along its last step after it
+            G = ahead[1][:L]
+            k = G.shape[0]
+            Rs[:k] = G
+            if L > k:
+                step = G[-1] - (G[-2] if k > 1 else r0[0])
+                Rs[k:] = G[-1] + np.arange(1, L - k + 1)[:, None] * step
         good = L
         last = 0.0
         code = np.array(self.regime, dtype=np.int8)
+        pending = self._pending
+        self._pending = None
+
+        def scan(R):
+            return d.scan(x0, base[:R.shape[0]] + np.vstack([r0, R[:-1]]) @ d.G0T
+                          + R @ d.G1T)
+
+        Xn = scan(Rs)
         for it in range(self.MAX_ITER):
-            Rstart = np.vstack([r0, Rs[:-1]])
-            drive = base[:L] + Rstart @ d.G0T + Rs @ d.G1T
-            Xn = d.scan(x0, drive)
-            reg = self.regimes_of(Xn, Sw[:L])
+            reg = self.regimes_of(Xn, Sw[:L], G=Rs, current=code)
             change = np.flatnonzero((reg != code).any(axis=1))
             good = int(change[0]) if change.size else L
             if good + self.EVENT_MARGIN < L:
                 L = good + self.EVENT_MARGIN
-                Xn = Xn[:L]
-                if Xw is not None:
-                    Xw = Xw[:L]
-            Rn, Dn = self._remainder(Xn, Sw[:L], d)
-            if Xw is not None:
-                g = max(good, 1)
-                # per state: rtol times the largest magnitude of the states of its unit
-                mag = np.abs(Xn[:g]).max(axis=0)
-                tol = self.rtol * np.maximum.reduceat(mag[self._unit_order],
-                                                      self._unit_starts)[self._unit_group] \
-                    + self._atol
-                ratio = (np.abs(Xn[:g] - Xw[:g]) / tol).max(axis=0)
-                change = float(ratio.max())
-                if self.trace is not None:
-                    self.trace.append((i0, it, change,
-                                       self.m.state_names[int(ratio.argmax())]))
-                # the iteration converges geometrically: the distance left to the fixed
-                # point is about change * rho / (1 - rho), rho = this change / the last
-                rho = change / last if last else 1.0
-                if change <= 1.0 or (rho < 0.5 and change * rho / (1.0 - rho) <= 0.1):
-                    break
-                last = change
-            Xw, Rs = Xn, Rn
+                Xn, Rs = Xn[:L], Rs[:L]
+            if pending is None:
+                Rn, Dn = self._remainder(Xn, Sw[:L], d)
+            else:
+                # x0 is the event state the last window ended on: its rates (an output) and
+                # exact remainder in the same evaluation as this iterate's
+                Ra, Da = self._remainder(np.vstack([x0[None], Xn]),
+                                         np.vstack([S[i0 - 1:i0], Sw[:L]]), d)
+                D[i0 - 1] = Da[0]
+                r0 = Ra[:1]
+                self._r_last = (self.regime, Ra[0].copy())
+                Rn, Dn = Ra[1:], Da[1:]
+                pending = None
+            # the next iterate (a scan, no evaluation of f): if it moves no state by more
+            # than the tolerance, it is taken, with the remainder it was scanned with
+            Rs = Rn
+            Xp = scan(Rs)
+            g = max(good, 1)
+            # per state: rtol times the largest magnitude of the states of its unit
+            mag = np.abs(Xn[:g]).max(axis=0)
+            tol = self.rtol * np.maximum.reduceat(mag[self._unit_order],
+                                                  self._unit_starts)[self._unit_group] \
+                + self._atol
+            ratio = (np.abs(Xp[:g] - Xn[:g]) / tol).max(axis=0)
+            change = float(ratio.max())
+            if self.trace is not None:
+                self.trace.append((i0, it, change, self.m.state_names[int(ratio.argmax())]))
+            # the iteration converges geometrically: the distance left to the fixed point
+            # is about change * rho / (1 - rho), rho = this change / the last
+            rho = change / last if last else 1.0
+            if change <= 1.0 or (rho < 0.5 and change * rho / (1.0 - rho) <= 0.1):
+                reg = self.regimes_of(Xp, Sw[:L], G=Rs, current=code)
+                first = np.flatnonzero((reg != code).any(axis=1))
+                if (int(first[0]) if first.size else L) == good:
+                    # the scan's own rates: the affine part at Xp plus the remainder used
+                    Xn, Rn, Dn = Xp, Rs, d.affine_rate(Xp, Sw[:L]) + Rs
+                # else (a sample at a boundary within the tolerance): this iterate, with
+                # its evaluated remainder
+                break
+            last = change
+            Xn = Xp
         else:
             if L > 8:
                 return self._window(Z, S, X, D, RG, i0, i0 + L // 2)
@@ -664,61 +765,119 @@ class NonlinearSimulator:
             self.x = Xn[good - 1].copy()
             self._r_prev = (self.regime, (r0[0] if good == 1 else Rn[good - 2]).copy())
             self._r_last = (self.regime, Rn[good - 1].copy())
+            self._regular = True
         if good == L:
             return i0 + L
         j = i0 + good                 # the step into sample j holds the event
         r_start = r0[0] if good == 0 else Rn[good - 1]
-        x = self._event_step(self.x, S[j], r_start, self._k0 + j - 1)
-        # the smooth remainder is continuous across a regime change (the switched laws are
-        # exact in both regime models): its last step still extrapolates
-        self._r_prev = (self.regime, np.array(r_start, dtype=float))
-        D[j] = self.m.derivatives(x[None], S[j:j + 1])[0]
-        # the remainder at the new state (the next window's start) from these derivatives
-        self._r_last = (self.regime,
-                        D[j] - self._disc(self.regime).affine_rate(x[None], S[j:j + 1])[0])
+        x_start, d_start = self.x, d
+        # the remainder's rate over the last step, for the event step: only when that step
+        # was a regular one (across an earlier switch the continued remainder has a kink)
+        gdot = None
+        if good >= 1:
+            gdot = (r_start - (Rn[good - 2] if good >= 2 else r0[0])) / self.dt
+        elif self._regular and self._r_prev is not None and self._r_prev[0] == self.regime:
+            gdot = (r_start - self._r_prev[1]) / self.dt
+        self._regular = False
+        x, g_end = self._event_step(self.x, S[j], r_start, self._k0 + j - 1, gdot)
+        if L > good + 1:
+            # the iterate past the event follows f (the remainder carries the switched law):
+            # its remainder in the new regime guesses the next window's first samples
+            Xa = Xn[good + 1:L]
+            self._ahead = (self.regime, Dn[good + 1:L]
+                           - self._disc(self.regime).affine_rate(Xa, S[j + 1:i0 + L]))
+        # the smooth remainder is continuous across a regime change once expressed in the
+        # new regime's affine model (the switched laws are exact in both; a damper side
+        # changes the slope): its last step still extrapolates
+        self._r_prev = (self.regime, r_start + d_start.affine_rate(x_start, S[j])
+                        - self._disc(self.regime).affine_rate(x_start, S[j]))
+        if j + 1 < X.shape[0]:
+            # the next window evaluates the rates at x with its first iterate; until then
+            # its remainder is guessed (the iterate past the event at this sample, or the
+            # event step's held remainder)
+            self._pending = True
+            guess = g_end if L <= good else \
+                Dn[good] - self._disc(self.regime).affine_rate(Xn[good], S[j])
+            self._r_last = (self.regime, np.array(guess, dtype=float))
+        else:
+            D[j] = self.m.derivatives(x[None], S[j:j + 1])[0]
+            # the remainder at the new state (the next window's start) from these rates
+            self._r_last = (self.regime,
+                            D[j] - self._disc(self.regime).affine_rate(x[None],
+                                                                       S[j:j + 1])[0])
         X[j] = x
         RG[j] = self.regime
         self.x = x
         return j + 1
 
-    def _event_step(self, x, s, g, k_start):
-        """One step with regime changes inside: each regime's affine ODE ``y' = A y + b``
-        (``b = B s + c + g``, the remainder ``g`` held at its step-start value) solved
+    def _event_step(self, x, s, g, k_start, gdot=None):
+        """``(x, g)`` after one step with regime changes inside: each regime's affine ODE
+        ``y' = A y + b`` (``b = B s + c + g``, the remainder ``g`` held at its step-start
+        value, re-expressed at each switch, the ``g`` returned) solved
         exactly as its Taylor series ``y(t) = x + sum_k t^k / k! A^(k-1) (A x + b)``
-        (summed to rounding); the switching functions, exactly affine in the states, are
-        then polynomials in ``t``: the first crossing is bracketed on a grid and refined by
-        Newton's method to 1e-13 of the step, the regime switched there and the rest of the
-        step solved in the new regime (again checked for crossings).
+        (summed to rounding); the switching functions, exactly affine in the states (a
+        damper's velocity: its state's rate ``A y + b``), are then polynomials in ``t``: the
+        first crossing is bracketed on a grid and refined by Newton's method to 1e-13 of the
+        step, the regime switched there and the rest of the step solved in the new regime
+        (again checked for crossings), with the held remainder re-expressed in the new
+        regime (``g + (A_old - A_new) y + (B_old - B_new) s + c_old - c_new`` at the switch:
+        the same rate ``x'`` on both sides; zero for a tyre or a stop, whose affine forms
+        agree at their switch). With ``gdot`` (1/s, the remainder's rate over the last
+        step) the remainder is linear in time over the step instead of held (``b + gdot t``:
+        second order, like the trapezoidal steps).
         """
         t, h = 0.0, self.dt
         regime = tuple(self.regime)
         Ax, Au, c0 = self._swt[:3]
         vs = s @ Au + c0
+        dcols, drows = self._dcols, self._drows
+        g = np.array(g, dtype=float)
         for _ in range(64):
             if h - t <= 1e-13 * h:
                 break
             d = self._disc(regime)
-            U, span = d.series(x, d.B @ s + d.c + g, h - t)
+            U, span = d.series(x, d.B @ s + d.c + g, h - t, gdot)
             v0 = x @ Ax + vs
-            hit = self._first_crossing(v0, U @ Ax, regime)
+            Cv = U @ Ax
+            if dcols.size:
+                v0[dcols] += g[drows]
+                if gdot is not None:
+                    Cv[0, dcols] += gdot[drows] * span
+            hit = self._first_crossing(v0, Cv, regime)
             if hit is None:
                 x = x + U.sum(axis=0)
+                if gdot is not None:
+                    g = g + gdot * span
                 t += span
                 continue
             sig, site, code = hit
             x = x + _powers(sig, U.shape[0]) @ U
+            if gdot is not None:
+                g = g + gdot * (sig * span)
             t = min(t + sig * span, h)
-            new = [int(r) for r in self.regimes_of(x[None], s[None])[0]]
+            codes = self.regimes_of(x[None], s[None], G=g[None], current=regime)[0]
+            new = [int(r) for r in codes]
             if tuple(new) == regime:
                 new[site] = code              # rounding: the site is at its boundary
+            side = event = False
             for j in range(len(new)):
                 if new[j] != regime[j]:
-                    self.event_log.append(((k_start + t / h) * h, j, int(new[j])))
+                    entry = ((k_start + t / h) * h, j, int(new[j]))
+                    if self._damper[j]:
+                        self.side_log.append(entry)
+                        side = True
+                    else:
+                        self.event_log.append(entry)
+                        event = True
             del self.event_log[:-self.EVENT_LOG]
-            regime = tuple(int(r) for r in new)
-            self.events += 1
+            del self.side_log[:-self.EVENT_LOG]
+            self.events += int(event)
+            self.side_switches += int(side)
+            new = tuple(new)
+            g = g + d.affine_rate(x, s) - self._disc(new).affine_rate(x, s)
+            regime = new
         self.regime = regime
-        return x
+        return x, g
 
     def _first_crossing(self, v0, Cv, regime):
         """First ``sigma`` in (0, 1] where a switching distance of ``regime`` turns negative
@@ -756,7 +915,11 @@ class NonlinearSimulator:
         tyre, bump, reb = self._swt[3:]
         rows = []
         for j, r in enumerate(regime):
-            if tyre[j]:
+            if self._damper[j]:
+                # the side changes once the velocity is past the dead band
+                eps = self.DAMPER_DEADBAND
+                rows.append((1.0, eps, j, 0) if r == 1 else (-1.0, eps, j, 1))
+            elif tyre[j]:
                 rows.append((1.0, 0.0, j, 0) if r == 1 else (-1.0, 0.0, j, 1))
             elif r == 1:
                 rows.append((-1.0, -bump[j], j, 0))
@@ -784,10 +947,11 @@ _TAYLOR_TOL = 1e-17
 _TAYLOR_MAX = 30
 
 
-def _taylor(A, x, b, span):
+def _taylor(A, x, b, span, b1=None):
     """Coefficient vectors ``U[k-1] = span^k / k! A^(k-1) (A x + b)`` (K, n) of the exact
-    solution ``y(sigma span) = x + sum_k sigma^k U[k-1]`` of ``y' = A y + b``, and the span
-    covered (halved until the series converges within ``_TAYLOR_MAX`` terms).
+    solution ``y(sigma span) = x + sum_k sigma^k U[k-1]`` of ``y' = A y + b`` (plus the
+    terms of ``b1 t``), and the span covered (halved until the series converges within
+    ``_TAYLOR_MAX`` terms).
     """
     r = A @ x + b
     while True:
@@ -797,6 +961,8 @@ def _taylor(A, x, b, span):
         ok = False
         for k in range(2, _TAYLOR_MAX + 1):
             u = (A @ u) * (span / k)
+            if k == 2 and b1 is not None:
+                u = u + b1 * (span * span / 2.0)
             terms.append(u)
             if np.all(np.abs(u) <= _TAYLOR_TOL * ref):
                 ok = True
@@ -824,6 +990,47 @@ def _taylor_matrices(A, dt, units):
         if np.abs(P * rel).max() <= _TAYLOR_TOL * dt:
             return np.vstack(out), np.arange(1, k + 1)
     return None
+
+
+#: Largest scaled norm of ``A dt`` for the power series of :func:`_discretise` (else expm).
+_SERIES_MAX_NORM = 1.0
+
+
+def _discretise(A, Bc, dt, units):
+    """``(Phi, Gs, G1, G2)`` of the exact step of ``x' = A x + Bc [s, 1] + g(t)``, ``g``
+    linear over the step: ``Phi = e^(A dt)``, ``Gs = int_0^dt e^(A t) dt Bc``, ``G1 = dt
+    phi_1(A dt)``, ``G2 = dt phi_2(A dt)`` (the blocks of the exponential of the augmented
+    matrix ``[[A dt, Bc dt, I dt, 0], [0, 0, 0, 0], [0, 0, 0, I], [0, 0, 0, 0]]``). By the
+    power series ``phi_j(X) = sum_k X^k / (k + j)!`` in the states' scales (1e-3 m or rad,
+    1 for momenta, where ``|A dt|`` is about 0.1-0.2 at 1 kHz) until the terms fall below
+    1e-18; ``scipy.linalg.expm`` of the augmented matrix when the scaled norm exceeds
+    ``_SERIES_MAX_NORM``.
+    """
+    n, ms = A.shape[0], Bc.shape[1]
+    sc = np.array([1e-3 if u in ('m', 'rad') else 1.0 for u in units])
+    Xs = (A * dt) * sc[None, :] / sc[:, None]          # D^-1 (A dt) D, D = diag(sc)
+    if np.abs(Xs).sum(axis=0).max() > _SERIES_MAX_NORM:
+        Mx = np.zeros((n + ms + 2 * n,) * 2)
+        Mx[:n, :n] = A * dt
+        Mx[:n, n:n + ms] = Bc * dt
+        Mx[:n, n + ms:n + ms + n] = np.eye(n) * dt
+        Mx[n + ms:n + ms + n, n + ms + n:] = np.eye(n)
+        E = scipy.linalg.expm(Mx)
+        return E[:n, :n], E[:n, n:n + ms], E[:n, n + ms:n + ms + n], E[:n, n + ms + n:]
+    T = np.eye(n)
+    S0, S1, S2 = np.eye(n), np.eye(n), np.eye(n) * 0.5
+    f0, f1, f2 = 1.0, 1.0, 0.5                          # 1/k!, 1/(k+1)!, 1/(k+2)!
+    for k in range(1, 40):
+        T = T @ Xs
+        f0, f1, f2 = f0 / k, f1 / (k + 1), f2 / (k + 2)
+        S0 += T * f0
+        S1 += T * f1
+        S2 += T * f2
+        if np.abs(T).max() * f0 <= 1e-18:
+            break
+    back = sc[:, None] / sc[None, :]                    # D S D^-1
+    Phi, P1, P2 = S0 * back, S1 * back, S2 * back
+    return Phi, (P1 * dt) @ Bc, P1 * dt, P2 * dt
 
 
 def _powers(sig, K):

@@ -12,7 +12,8 @@ Elements (data, like the linear ones; the linear generator
   junction structure ``-omega x h`` of a rigid body in its own frame; ``value0 = 0``.
 * Laws of one-ports: :class:`OneSidedLaw` (point-contact tyre, ``e = max(0, F0 + k q + c f)``),
   :class:`SpringLaw` (preload, linear or tabulated spring, bump and rebound stops with
-  their gaps), :class:`DamperLaw` (separate bump and rebound force-velocity tables).
+  their gaps), :class:`DamperLaw` (separate bump and rebound force-velocity tables, each
+  side a regime switched at zero velocity).
 * Integrated states: :meth:`NonlinearModel` takes ``integrals`` ``(state, unit, terms)``
   with ``q' = sum c_j(x) f_j`` (Euler-angle rates from the body angular velocities).
 
@@ -24,8 +25,10 @@ variable it reads (``n = (m(x) - m0) e1`` at an MTF, ``n = law(q, f)`` at a one-
 dependencies (``W_n``) are ordered once (a cycle is an algebraic loop through nonlinear
 elements: :class:`~msg_tools.errors.ModelError`), so ``f`` is evaluated exactly, level by
 level, for many samples at once. Piecewise-linear laws define *regimes* (contact or not,
-stop engaged or not); :meth:`NonlinearModel.affine` gives each regime's exact affine model
-``x' = A x + B u + c`` (the small-angle, in-regime linearisation).
+stop engaged or not, a tabled damper's bump or rebound side); :meth:`NonlinearModel.affine`
+gives each regime's exact affine model ``x' = A x + B u + c`` (the small-angle, in-regime
+linearisation; a table enters with its regime's line: a damper side's :func:`table_slope`,
+a spring's slope at 0).
 """
 from __future__ import annotations
 
@@ -42,7 +45,7 @@ from .equations import effort_index, flow_index, junction_rows
 
 __all__ = ['MTF', 'MGY', 'BodyFrameModulus', 'StateModulus', 'EulerRateLaw', 'OneSidedLaw',
            'SpringLaw', 'DamperLaw', 'NonlinearModel', 'nonlinear_model', 'body_vertical',
-           'switch_affine']
+           'switch_affine', 'table_slope']
 
 
 # -- modulus laws --------------------------------------------------------------------------
@@ -243,6 +246,24 @@ def _table(x, y, what):
     return x, y
 
 
+#: Extension of a table past each end, in table spans (:func:`_extended`).
+_FAR = 1e3
+
+
+def _extended(x, y):
+    """The table with one more point past each end on its end slope, ``_FAR`` spans out, so
+    that one ``np.interp`` call is :func:`_interp` (the same line to rounding; beyond those
+    points, a thousand table spans out, it would be constant).
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    far = _FAR * (x[-1] - x[0])
+    lo = y[0] - far * (y[1] - y[0]) / (x[1] - x[0])
+    hi = y[-1] + far * (y[-1] - y[-2]) / (x[-1] - x[-2])
+    return (np.concatenate([[x[0] - far], x, [x[-1] + far]]),
+            np.concatenate([[lo], y, [hi]]))
+
+
 def _interp(v, x, y):
     """Piecewise-linear ``y(v)`` through the table, extrapolated with the end slopes."""
     out = np.interp(v, x, y)
@@ -320,7 +341,8 @@ class SpringLaw:
     through 0 at 0; extrapolated with the end slopes), a bump stop engaging at ``q <
     -bump_gap`` and a rebound stop at ``q > rebound_gap`` (stiffness ``stop_stiffness``
     N/m each). Regimes: 0 free, 1 bump stop, 2 rebound stop; the table is a smooth
-    remainder, not a regime.
+    remainder, not a regime: the regimes' affine models use the table's slope at 0
+    (:attr:`regime_stiffness`), so the remainder is only its departure from that line.
     """
 
     stiffness: float
@@ -347,10 +369,14 @@ class SpringLaw:
     def gain(self) -> float:
         return self.stiffness
 
+    @functools.cached_property
+    def _ext(self):
+        return _extended(self.table_q, self.table_e)
+
     def spring(self, q):
         if self.table_q is None:
             return self.stiffness * q
-        return _interp(q, np.asarray(self.table_q), np.asarray(self.table_e))
+        return np.interp(q, *self._ext)
 
     def effort(self, q, f=None):
         e = -self.preload + self.spring(q)
@@ -376,19 +402,20 @@ class SpringLaw:
     @staticmethod
     def batch_effort(laws, Q, F, arrays=None):
         """``effort`` of many springs at once (``Q`` (k, S)): the linear ones as one array
-        expression (the same operations as :meth:`effort`), tables per spring; ``arrays``:
+        expression (the same operations as :meth:`effort`), tables by one ``np.interp`` per
+        spring, then the stops; ``arrays``:
         :meth:`batch_arrays` of ``laws`` (made here when None).
         """
         if arrays is None:
             arrays = SpringLaw.batch_arrays(laws)
         mF0, k, stops, bump, reb, ks, tabled = arrays
         out = mF0 + k * Q
+        for j in tabled:
+            out[:, j] = mF0[j] + np.interp(Q[:, j], *laws[j]._ext)
         if stops.size:
             Qs = Q[:, stops]
             out[:, stops] = out[:, stops] + ks * (np.minimum(Qs + bump, 0.0)
                                                   + np.maximum(Qs - reb, 0.0))
-        for j in tabled:
-            out[:, j] = laws[j].effort(Q[:, j])
         return out
 
     def regime(self, q, f=None):
@@ -406,8 +433,23 @@ class SpringLaw:
             return q - self.rebound_gap
         return np.minimum(q + self.bump_gap, self.rebound_gap - q)
 
+    @functools.cached_property
+    def regime_stiffness(self) -> float:
+        """The regimes' spring slope (N/m): ``stiffness``, or with a table its slope at 0
+        (the mean of the slopes on either side when 0 is a table point).
+        """
+        if self.table_q is None:
+            return self.stiffness
+        x, y = self._ext
+        i = int(np.searchsorted(x, 0.0, side='right'))    # x[i-1] <= 0 < x[i]
+        right = (y[i] - y[i - 1]) / (x[i] - x[i - 1])
+        if x[i - 1] < 0.0:
+            return float(right)
+        left = (y[i - 1] - y[i - 2]) / (x[i - 1] - x[i - 2])
+        return float(0.5 * (left + right))
+
     def affine(self, regime):
-        k, e0 = self.stiffness, -self.preload
+        k, e0 = self.regime_stiffness, -self.preload
         if regime == 1:
             return k + self.stop_stiffness, 0.0, e0 + self.stop_stiffness * self.bump_gap
         if regime == 2:
@@ -420,15 +462,18 @@ class DamperLaw:
     """Damper ``e(f)`` (N, tension positive; ``f`` extension rate m/s): rebound ``f > 0``
     ``e = F_reb(f)``, bump ``f < 0`` ``e = -F_bump(-f)``; tables of speed (m/s, from 0) and
     force (N, >= 0) as suppliers publish them, extrapolated with the end slopes; ``damping``
-    (N s/m) is the linear coefficient (the regime models' tangent; the difference is a
-    smooth remainder).
+    (N s/m) is the linear coefficient (used for a side without a table).
+
+    With a table the side is a regime (0 bump, ``f <= 0``; 1 rebound, ``f > 0``; switched at
+    zero velocity): each regime's affine model uses that side's own slope
+    (:meth:`side_slopes`), so the smooth remainder is only the table's departure from that
+    side's line, zero near zero velocity on both sides.
     """
 
     damping: float
     bump: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None
     rebound: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]] = None
     reads_flow = True
-    switching = False
 
     def __post_init__(self):
         for side in (self.bump, self.rebound):
@@ -439,22 +484,112 @@ class DamperLaw:
                                      'starting at 0')
 
     @property
+    def switching(self) -> bool:
+        """Whether the sides are regimes: a table given and the two sides' slopes more than
+        :data:`DAMPER_SIDE_RTOL` apart (else the kink at zero velocity is left in the
+        remainder, too small to locate).
+        """
+        if self.bump is None and self.rebound is None:
+            return False
+        b, r = self.side_slopes()
+        return abs(b - r) > DAMPER_SIDE_RTOL * max(abs(b), abs(r))
+
+    @property
     def gain(self) -> float:
         return self.damping
 
+    def side_slopes(self) -> Tuple[float, float]:
+        """``(bump, rebound)`` slopes (N s/m) of the regimes' affine models: per table
+        :func:`table_slope`, ``damping`` for a side without one (made once).
+        """
+        return self._slopes
+
+    @functools.cached_property
+    def _slopes(self):
+        return tuple(self.damping if side is None else table_slope(*side)
+                     for side in (self.bump, self.rebound))
+
+    @functools.cached_property
+    def signed_table(self):
+        """``(f, e)``: both sides as one table over the signed velocity (bump mirrored,
+        through 0 at 0; a side without a table on ``damping``), extended past its ends
+        (:func:`_extended`), for one ``np.interp``.
+        """
+        sides = []
+        for side in (self.bump, self.rebound):
+            v, F = (side if side is not None else ((0.0, 1.0), (0.0, self.damping)))
+            sides.append(_extended(v, F))
+        (vb, Fb), (vr, Fr) = sides
+        # the extension below 0 of each side is not used (the other side is there)
+        return (np.concatenate([-vb[:0:-1], vr[2:]]),
+                np.concatenate([-Fb[:0:-1], Fr[2:]]))
+
     def effort(self, q, f):
-        f = np.asarray(f, dtype=float)
-        out = self.damping * f
-        if self.rebound is not None:
-            v, F = self.rebound
-            out = np.where(f > 0, _interp(f, np.asarray(v), np.asarray(F)), out)
-        if self.bump is not None:
-            v, F = self.bump
-            out = np.where(f < 0, -_interp(-f, np.asarray(v), np.asarray(F)), out)
+        return np.interp(np.asarray(f, dtype=float), *self.signed_table)
+
+    @staticmethod
+    def batch_arrays(laws):
+        """The signed tables of ``laws`` (made once per set, for :meth:`batch_effort`)."""
+        return tuple(law.signed_table for law in laws)
+
+    @staticmethod
+    def batch_effort(laws, Q, F, arrays=None):
+        """``effort`` of many dampers at once (``F`` (k, S)), one ``np.interp`` each."""
+        if arrays is None:
+            arrays = DamperLaw.batch_arrays(laws)
+        out = np.empty(F.shape)
+        for j, (x, y) in enumerate(arrays):
+            out[:, j] = np.interp(F[:, j], x, y)
         return out
 
+    def regime(self, q, f):
+        return (np.asarray(f) > 0.0).astype(np.int8)
+
+    def switch(self, q, f, regime):
+        """Switching function: the velocity itself (its sign change switches the side)."""
+        return np.asarray(f, dtype=float)
+
     def affine(self, regime):
-        return 0.0, self.damping, 0.0
+        """``(0, slope, 0)``: ``e = slope f`` in ``regime`` (its side's slope; the table's
+        departure from it is the remainder; sides that are not regimes: their mean slope).
+        """
+        if self.bump is None and self.rebound is None:
+            return 0.0, self.damping, 0.0
+        b, r = self.side_slopes()
+        if not self.switching:
+            return 0.0, 0.5 * (b + r), 0.0          # sides within DAMPER_SIDE_RTOL
+        return 0.0, (r if regime else b), 0.0
+
+
+#: Relative difference of a damper's side slopes below which its sides are not regimes.
+DAMPER_SIDE_RTOL = 0.01
+
+#: Velocity (m/s) up to which :func:`table_slope` fits a damper table's line: rough roads
+#: drive suspension velocities to 1-1.5 m/s (class D, 60 km/h; rms about 0.3 m/s); on the
+#: digressive cases of docs/vehicle.md this fit left the smallest remainder to iterate on
+#: (fewer relaxation scans than the tangent at 0 or a fit to 0.3 m/s).
+DAMPER_SLOPE_SPEED = 0.6
+
+
+def table_slope(v, F, upto: float = None) -> float:
+    """The slope (N s/m) of a damper table side's regime line through the origin: the least
+    squares fit of the piecewise-linear ``F(v)`` over ``0 <= v <= upto`` (default
+    :data:`DAMPER_SLOPE_SPEED`, the speeds a rough road excites), in closed form per table
+    segment (the table's end slope beyond its last speed).
+    """
+    upto = DAMPER_SLOPE_SPEED if upto is None else float(upto)
+    v = np.asarray(v, dtype=float)
+    F = np.asarray(F, dtype=float)
+    # knots up to ``upto`` (the table interpolated there, extrapolated past its end)
+    knots = np.union1d(v[v < upto], [upto])
+    Fk = _interp(knots, v, F)
+    num = den = 0.0
+    for a, b, fa, fb in zip(knots[:-1], knots[1:], Fk[:-1], Fk[1:]):
+        m = (fb - fa) / (b - a)
+        # int_a^b v (fa + m (v - a)) dv and int_a^b v^2 dv
+        num += (fa - m * a) * (b * b - a * a) / 2.0 + m * (b ** 3 - a ** 3) / 3.0
+        den += (b ** 3 - a ** 3) / 3.0
+    return float(num / den)
 
 
 # -- the generator -------------------------------------------------------------------------
@@ -494,10 +629,9 @@ class NonlinearModel:
         self._levels = levels
         self._np = n_pseudo
         self.index = {s: i for i, s in enumerate(states)}
-        self.switching_sites = tuple(s.name for s in site_list
-                                     if s.kind == 'C' and getattr(s.law, 'switching', False))
-        self._switch = [s for s in site_list if s.kind == 'C' and getattr(s.law, 'switching',
-                                                                          False)]
+        self._switch = [s for s in site_list if s.kind in ('C', 'R')
+                        and getattr(s.law, 'switching', False)]
+        self.switching_sites = tuple(s.name for s in self._switch)
         n, m = self.n_states, self.n_inputs
         self._Wx, self._Wu = W[:, :n], W[:, n:n + m]
         self._Wn, self._W1 = W[:, n + m:n + m + n_pseudo], W[:, -1]
@@ -515,6 +649,7 @@ class NonlinearModel:
         self._vars = {}
         self._plan_cache = None
         self._dcols = None
+        self._aplan = None
 
     # -- evaluation ------------------------------------------------------------------------
     def _var(self, v, X, U, Npseudo):
@@ -689,7 +824,7 @@ class NonlinearModel:
         N, _ = self.pseudo(X, U)
         for j, s in enumerate(self._switch):
             f = self._var(s.reads[0], X, U, N) if s.reads else None
-            out[:, j] = s.law.regime(X[:, s.state], f)
+            out[:, j] = s.law.regime(None if s.state is None else X[:, s.state], f)
         return out
 
     def switch_values(self, X, U, regime):
@@ -699,7 +834,8 @@ class NonlinearModel:
         N, _ = self.pseudo(X, U)
         for j, s in enumerate(self._switch):
             f = self._var(s.reads[0], X, U, N) if s.reads else None
-            out[:, j] = s.law.switch(X[:, s.state], f, regime[j])
+            out[:, j] = s.law.switch(None if s.state is None else X[:, s.state], f,
+                                     regime[j])
         return out
 
     def site_efforts(self, X, U, name):
@@ -722,37 +858,42 @@ class NonlinearModel:
         regime = tuple(regime) if regime is not None else tuple(
             1 if isinstance(s.law, OneSidedLaw) else 0 for s in self._switch)
         reg = {s.name: r for s, r in zip(self._switch, regime)}
-        # n = S v + T x + c0  for the read variables v
-        S = np.zeros((npn, 2 * len(self.graph.bonds)))
-        T = np.zeros((npn, n))
-        c0 = np.zeros(npn)
-        for s in self._sites:
-            if s.kind in ('mtf', 'mgy'):
-                continue                       # zero at the linearisation point
-            dq, df, e0 = s.law.affine(reg.get(s.name, 0))
-            r = s.rows[0]
-            if s.reads:
-                S[r, s.reads[0]] = df
-            if s.state is not None:
-                T[r, s.state] = dq
-            c0[r] = e0
-        L = np.eye(npn) - S @ self._Wn
-        Nx = np.linalg.solve(L, S @ self._Wx + T)
-        Nu = np.linalg.solve(L, S @ self._Wu)
-        N1 = np.linalg.solve(L, S @ self._W1 + c0)
-        Wx = self._Wx + self._Wn @ Nx
-        Wu = self._Wu + self._Wn @ Nu
-        W1 = self._W1 + self._Wn @ N1
-        A, B, c = np.zeros((n, n)), np.zeros((n, m)), np.zeros(n)
+        if self._aplan is None:
+            self._aplan = self._affine_plan()
+        ports, rows, reads, states, W, Wn, SelW, SelWn = self._aplan
+        coef = np.array([s.law.affine(reg.get(s.name, 0)) for s in ports]).reshape(-1, 3)
+        dq, df, e0 = coef[:, 0], coef[:, 1], coef[:, 2]
+        # n = S v + T x + c0 for the read variables v; S W and S Wn by rows
+        SW = np.zeros((npn, W.shape[1]))
+        SWn = np.zeros((npn, npn))
+        has = reads >= 0
+        SW[rows[has]] = df[has, None] * W[reads[has]]
+        SWn[rows[has]] = df[has, None] * Wn[reads[has]]
+        st = states >= 0
+        SW[rows[st], states[st]] += dq[st]
+        SW[rows, -1] += e0
+        Nall = np.linalg.solve(np.eye(npn) - SWn, SW)
+        ABc = SelW + SelWn @ Nall
+        return ABc[:, :n].copy(), ABc[:, n:n + m].copy(), ABc[:, -1].copy()
+
+    def _affine_plan(self):
+        """The one-port sites with their rows, read variables and states, and the selection
+        of the state rates from the bond variables (``Sel``: the rate of each state, the
+        small-angle moduli of the integrals), so that ``[A B c] = Sel [Wx Wu W1] + Sel Wn N``.
+        """
+        ports = [s for s in self._sites if s.kind not in ('mtf', 'mgy')]
+        rows = np.array([s.rows[0] for s in ports], dtype=int)
+        reads = np.array([s.reads[0] if s.reads else -1 for s in ports], dtype=int)
+        states = np.array([-1 if s.state is None else s.state for s in ports], dtype=int)
+        W = np.column_stack([self._Wx, self._Wu, self._W1])
+        Sel = np.zeros((self.n_states, W.shape[0]))
         for i, row in enumerate(self._srow):
             if row >= 0:
-                A[i], B[i], c[i] = Wx[row], Wu[row], W1[row]
+                Sel[i, row] = 1.0
         for i, terms in self._integrals:
             for var, law in terms:
-                A[i] += law.value0 * Wx[var]
-                B[i] += law.value0 * Wu[var]
-                c[i] += law.value0 * W1[var]
-        return A, B, c
+                Sel[i, var] += law.value0
+        return ports, rows, reads, states, W, self._Wn, Sel @ W, Sel @ self._Wn
 
 
 def nonlinear_model(graph, input_order: Optional[Sequence[str]] = None,
@@ -923,14 +1064,27 @@ def nonlinear_model(graph, input_order: Optional[Sequence[str]] = None,
 
 def switch_affine(model: NonlinearModel):
     """Per switching site: ``(law, q column, flow)`` with ``flow = (fx (n,), fu (m,), f1)``
-    the exact affine flow the law reads (None when it reads none); a flow that depends on
-    nonlinear efforts is a :class:`~msg_tools.errors.ModelError` (not supported).
+    the exact affine flow the law reads (None when it reads none). A switching resistor (a
+    damper with tables: its side switches at zero velocity) has ``q column`` None and
+    ``flow = ('rate', i)``: its flow is the rate of state ``i`` (a C on the same 1-junction),
+    which may depend on nonlinear efforts (the body-frame kinematics). Any other flow that
+    depends on nonlinear efforts is a :class:`~msg_tools.errors.ModelError` (not supported).
     """
     out = []
     for s in model._switch:
         flow = None
         if s.reads:
             v = s.reads[0]
+            if s.kind == 'R':
+                tol = 1e-12 * max(1.0, float(np.abs(model._W[v]).max()))
+                rows = [i for i, r in enumerate(model._srow)
+                        if r >= 0 and np.abs(model._W[r] - model._W[v]).max() <= tol]
+                if not rows:
+                    raise ModelError(f'{model.graph.name}: the flow of {s.name!r} is not the '
+                                     f'rate of a state (a damper with tables must share a '
+                                     f'1-junction with a spring)')
+                out.append((s.law, None, ('rate', rows[0])))
+                continue
             if np.any(model._Wn[v] != 0):
                 raise ModelError(f'{model.graph.name}: the flow of {s.name!r} depends on '
                                  f'nonlinear elements')
