@@ -834,7 +834,8 @@ class NonlinearVehicleStage(VehicleStage):
 
     def nonlinear_report(self) -> dict:
         """Time off the road per tyre (s and fraction), stop contact time per corner (s and
-        fraction), largest |pitch| and |roll| (rad and deg), events located.
+        fraction), largest |pitch| and |roll| (rad and deg), events located (lift-off,
+        touch-down, stop contact) and the tabled dampers' bump/rebound side switches.
         """
         n = max(self._samples, 1)
         return {
@@ -849,7 +850,8 @@ class NonlinearVehicleStage(VehicleStage):
             'max_abs_pitch_rad': self._max_angles[0], 'max_abs_roll_rad': self._max_angles[1],
             'max_abs_pitch_deg': float(np.degrees(self._max_angles[0])),
             'max_abs_roll_deg': float(np.degrees(self._max_angles[1])),
-            'events': int(self._sim.events), 'samples': int(self._samples)}
+            'events': int(self._sim.events), 'damper_side_switches': int(self._sim.side_switches),
+            'samples': int(self._samples)}
 
     # -- state ---------------------------------------------------------------------------------
     def get_state(self) -> dict:

@@ -26,7 +26,8 @@ Topics
     with ``dynamics: nonlinear`` the time each tyre spent off the road
     (``tyre_off_road_s_FL`` .., s; ``tyre_pull_fraction_*`` is then that time's fraction, no
     WARN), the stops' contact time (``stop_contact_s_FL`` .., s), the largest ``|pitch|``
-    and ``|roll|`` (``max_abs_pitch_deg``, ``max_abs_roll_deg``) and the located ``events``.
+    and ``|roll|`` (``max_abs_pitch_deg``, ``max_abs_roll_deg``), the located ``events`` and the
+    tabled dampers' ``damper_side_switches``.
 
 Parameters
 ----------
@@ -161,7 +162,8 @@ class VehicleSimNode(StreamNodeMixin, Node):
                 *((f'stop_contact_s_{c}', repr(v)) for c, v in r['stop_contact_s'].items()),
                 ('max_abs_pitch_deg', repr(r['max_abs_pitch_deg'])),
                 ('max_abs_roll_deg', repr(r['max_abs_roll_deg'])),
-                ('events', str(r['events'])))
+                ('events', str(r['events'])),
+                ('damper_side_switches', str(r['damper_side_switches'])))
 
 
 def main(args=None):
