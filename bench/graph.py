@@ -8,7 +8,8 @@
     (sensor_msgs/JointState: road -> vehicle -> mounts -> fatigue, one ack per sample).
 
 Prints the real-time factors and their ratios; last line one JSON object.
-Each of (a) and (c) runs ``--repeat`` times (after a 1 s warm-up run); the median is reported.
+Each of (a) and (c) runs ``--repeat`` times (after a 2 s warm-up run, long enough for the
+end-of-run spectral cross-check and its imports); the median is reported.
 Usage: python bench/graph.py [--duration S] [--baseline-duration S] [--repeat N]
 """
 from __future__ import annotations
@@ -177,7 +178,7 @@ def main(argv=None) -> dict:
     os.environ.setdefault('ROS_LOG_DIR', str(tmp / 'ros_log'))
     try:
         # Warm-up: the plate FE influence matrix is built (and cached) once per process.
-        bench_one_process(1.0, tmp / 'warm')
+        bench_one_process(2.0, tmp / 'warm')
         runs = [bench_one_process(args.duration, tmp / f'one_{i}') for i in range(args.repeat)]
         rtfs_one = [r[0] for r in runs]
         rtf_one = statistics.median(rtfs_one)
