@@ -17,12 +17,13 @@ from scipy.integrate import solve_ivp
 
 from msg_tools.blocks import Block
 from suspension_sim.bondgraph.nonlinear import DamperLaw, SpringLaw, _interp, table_slope
-from suspension_sim.road import RoadProfileSource
 from suspension_sim.vehicle import (GRAVITY, VehicleStage, static_tyre_loads,
                                     validate_vehicle_params)
 
-DT = 1e-3
-CH = RoadProfileSource.channels
+from vehicle_runs import CH, DT
+from vehicle_runs import rel_rms as _rel_rms
+from vehicle_runs import road_samples as _road
+from vehicle_runs import run_vehicle as _run
 #: bump and rebound slopes as multiples of the linear damping (rebound 2.3x bump)
 BUMP, REBOUND = 0.6, 1.38
 
@@ -37,25 +38,6 @@ def _bilinear(p=None):
            'damper_rear_rebound_force': [0.0, 2.0 * REBOUND * c[1]]}
     out.update(p or {})
     return out
-
-
-def _road(road: dict, duration: float) -> np.ndarray:
-    src = RoadProfileSource(dict(road, duration=duration))
-    return np.vstack([b.samples for b in iter(src.next_block, None)])
-
-
-def _run(samples, vehicle, cut=1000):
-    stage = VehicleStage(vehicle, DT)
-    body, state = [], []
-    for i in range(0, samples.shape[0], cut):
-        b, s = stage.process_with_state(Block(CH, samples[i:i + cut]))
-        body.append(b.samples[:, 1:])
-        state.append(s.samples[:, 1:])
-    return stage, np.vstack(body), np.vstack(state)
-
-
-def _rel_rms(a, b):
-    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
 
 
 # -- laws ----------------------------------------------------------------------------------
