@@ -16,7 +16,6 @@ as rainflow reversals per second per probe. Last line: one JSON object with the 
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 import time
@@ -116,12 +115,5 @@ def main() -> dict:
 
 
 if __name__ == '__main__':
-    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
-    json_only = '--json' in sys.argv[1:]
-    argv = [a for a in sys.argv[1:] if a != '--json']
-    if argv:
-        sys.exit('usage: python bench/fatigue_stage.py [--json]')
-    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
-        result = main()
-    if json_only:
-        print(json.dumps(result))
+    from _cli import run
+    run(main, takes_args=False, usage='usage: python bench/fatigue_stage.py [--json]')

@@ -9,7 +9,6 @@ and the ratios.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 import time
@@ -77,12 +76,5 @@ def main(n: int = 1_000_000, block: int = 10_000) -> dict:
 
 
 if __name__ == '__main__':
-    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
-    json_only = '--json' in sys.argv[1:]
-    argv = [a for a in sys.argv[1:] if a != '--json']
-    if argv:
-        sys.exit('usage: python bench/rainflow.py [--json]')
-    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
-        result = main()
-    if json_only:
-        print(json.dumps(result))
+    from _cli import run
+    run(main, takes_args=False, usage='usage: python bench/rainflow.py [--json]')

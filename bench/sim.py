@@ -13,7 +13,6 @@ import os
 
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')     # before numpy is imported
 
-import contextlib  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -98,12 +97,5 @@ def main() -> dict:
 
 
 if __name__ == '__main__':
-    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
-    json_only = '--json' in sys.argv[1:]
-    argv = [a for a in sys.argv[1:] if a != '--json']
-    if argv:
-        sys.exit('usage: python bench/sim.py [--json]')
-    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
-        result = main()
-    if json_only:
-        print(json.dumps(result))
+    from _cli import run
+    run(main, takes_args=False, usage='usage: python bench/sim.py [--json]')

@@ -54,9 +54,7 @@ Usage: python bench/spectral.py [--duration S] [--grid NX,NY] [--workers N] [--s
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import sys
 import time
 
 
@@ -183,10 +181,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == '__main__':
-    # --json: only the JSON object on stdout (the human-readable lines go to stderr).
-    json_only = '--json' in sys.argv[1:]
-    argv = [a for a in sys.argv[1:] if a != '--json']
-    with contextlib.redirect_stdout(sys.stderr if json_only else sys.stdout):
-        result = main(argv)
-    if json_only:
-        print(json.dumps(result))
+    from _cli import run
+    run(main)

@@ -443,23 +443,7 @@ class BagWriter:
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: Optional[int] = None) -> None:
         """Append one raw CDR message; times are integer nanoseconds."""
-        self._check_open()
-        channel = self._channels.get(topic)
-        if channel is None:
-            raise ParameterError('topic', 'a topic registered with add_topic', topic)
-        log_time_ns = int(log_time_ns)
-        publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
-        self._sequence[topic] += 1
-        self._writer.add_message(channel, log_time_ns, bytes(data), publish_time_ns,
-                                 self._sequence[topic])
-        info = self.topics[topic]
-        info.message_count += 1
-        if info.first_ns is None or log_time_ns < info.first_ns:
-            info.first_ns = log_time_ns
-        if info.last_ns is None or log_time_ns > info.last_ns:
-            info.last_ns = log_time_ns
-        self.message_count += 1
-        self.flush_if_due()
+        self.write_many(topic, (data,), (log_time_ns,), publish_time_ns)
 
     def write_many(self, topic: str, datas: Sequence[bytes], log_times_ns: Sequence[int],
                    publish_time_ns: Optional[int] = None) -> None:

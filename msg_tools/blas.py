@@ -29,21 +29,15 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ['one_blas_thread', 'use_one_blas_thread', 'chunked_product', 'single_thread_rows',
-           'GEMM_SINGLE_THREAD_MNK']
+__all__ = ['one_blas_thread', 'use_one_blas_thread', 'chunked_product', 'GEMM_SINGLE_THREAD_MNK']
 
 #: OpenBLAS runs a GEMM with m n k <= 65536 * 4 multiply-adds on one thread. The stages'
 #: products (tall and thin: a block's samples times a small matrix) gain nothing from threads,
 #: and the thread hand-off costs milliseconds per block on a loaded machine (measured: 8 ms
 #: for (500, 12) x (12, 96), 0.2 ms on one thread; the vehicle stage 3x and the mount stage 2x
-#: slower with threads on 60 s of road), so :func:`chunked_product` and the exact simulators'
-#: scan segments (:mod:`suspension_sim.lti`) stay below that size.
+#: slower with threads on 60 s of road), so :func:`chunked_product` stays below that size (for
+#: callers that have not entered one thread).
 GEMM_SINGLE_THREAD_MNK = 65536 * 4
-
-
-def single_thread_rows(k: int, n: int) -> int:
-    """Rows of an ``(rows, k) @ (k, n)`` product that OpenBLAS runs on one thread (>= 1)."""
-    return max(1, GEMM_SINGLE_THREAD_MNK // max(1, int(k) * int(n)))
 
 
 def chunked_product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
@@ -51,7 +45,7 @@ def chunked_product(f: np.ndarray, M: np.ndarray, out: Optional[np.ndarray] = No
     single-threaded BLAS (:data:`GEMM_SINGLE_THREAD_MNK`).
     """
     n, k = f.shape
-    rows = single_thread_rows(k, M.shape[1])
+    rows = max(1, GEMM_SINGLE_THREAD_MNK // max(1, k * M.shape[1]))
     if out is None:
         if n <= rows:
             return f @ M

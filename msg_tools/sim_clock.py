@@ -88,15 +88,7 @@ class SimClockStamper:
         """The log time of the next message on ``topic`` whose own simulation time is
         ``sim_ns`` (None: the message has none; the latest simulation time seen is used).
         """
-        if sim_ns is None:
-            sim_ns = self.now_ns
-        elif sim_ns > self.now_ns:
-            self.now_ns = int(sim_ns)
-        last = self._last.get(topic)
-        if last is not None and sim_ns <= last:
-            sim_ns = last + 1
-        self._last[topic] = int(sim_ns)
-        return int(sim_ns)
+        return int(self.log_times(topic, [self.now_ns if sim_ns is None else sim_ns])[0])
 
     def log_times(self, topic: str, sim_ns: np.ndarray) -> np.ndarray:
         """:meth:`log_time` of successive messages on ``topic`` with simulation times

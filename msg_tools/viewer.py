@@ -24,8 +24,8 @@ from typing import List, Tuple
 
 import numpy as np
 
-__all__ = ['quaternion', 'quaternions', 'stamp', 'stamps', 'time_ns', 'times_ns',
-           'odometry_cdr', 'odometry_cdr_rows', 'wrench_cdr', 'wrench_cdr_rows']
+__all__ = ['quaternions', 'stamps', 'times_ns', 'odometry_cdr', 'odometry_cdr_rows',
+           'wrench_cdr', 'wrench_cdr_rows']
 
 _ENCAPSULATION = b'\x00\x01\x00\x00'
 _STAMP = struct.Struct('<iI')
@@ -43,31 +43,15 @@ def quaternions(roll, pitch) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return sr * cp, cr * sp, -sr * sp, cr * cp
 
 
-def quaternion(roll: float, pitch: float) -> Tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of R = R_y(pitch) R_x(roll) (yaw 0), ISO 8855 angles in rad."""
-    return tuple(float(q) for q in quaternions(roll, pitch))
-
-
-def stamp(t: float) -> Tuple[int, int]:
-    """``(sec, nanosec)`` of a simulation time ``t`` [s] (builtin_interfaces/Time)."""
-    sec, nanosec = stamps([t])
-    return int(sec[0]), int(nanosec[0])
-
-
-def time_ns(t: float) -> int:
-    """Integer nanoseconds of a simulation time ``t`` [s] (a bag log time)."""
-    return int(times_ns([t])[0])
-
-
 def times_ns(t) -> np.ndarray:
-    """Vectorised :func:`time_ns`: int64 nanoseconds of the times ``t`` [s]."""
+    """Integer nanoseconds (int64, bag log times) of simulation times ``t`` [s]."""
     sec, nanosec = stamps(t)
     return sec * 1_000_000_000 + nanosec
 
 
 def stamps(t) -> Tuple[np.ndarray, np.ndarray]:
-    """Vectorised :func:`stamp`: ``(sec, nanosec)`` int64 arrays of times ``t`` [s] (the same
-    float64 operations, so the same values as :func:`stamp` element by element).
+    """``(sec, nanosec)`` int64 arrays (builtin_interfaces/Time) of simulation times ``t`` [s]:
+    ``sec = floor(t)``, ``nanosec = round((t - sec) 1e9)`` capped at 999 999 999.
     """
     t = np.asarray(t, dtype=float)
     sec = np.floor(t)

@@ -29,7 +29,6 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 import scipy.linalg
 
-from msg_tools.blas import single_thread_rows
 from msg_tools.errors import ModelError, ParameterError, StateError
 
 __all__ = ['StateSpace', 'DiscreteFOH', 'discretize_foh', 'FOHSimulator', 'ModalFOH',
@@ -439,9 +438,7 @@ class FOHSimulator:
         out = np.empty((k, M.shape[1]))         # fresh: the caller keeps it
         if md.seg_max:
             # segment by segment, so the work arrays stay in cache between the passes
-            # ... and short enough that the segment's products run on one BLAS thread
-            L = min(md.seg_max, SCAN_SEGMENT,
-                    max(SCAN_MIN_BLAS_ROWS, single_thread_rows(M.shape[0], M.shape[1])))
+            L = min(md.seg_max, SCAN_SEGMENT)
             XI = self._scratch('xi', min(L, k), md.lam.size, complex)
             FT = None if cols is None else self._scratch('ft', min(L, k), M.shape[1], float)
             for s0 in range(0, k, L):
@@ -555,12 +552,8 @@ MODAL_MAX_COND = 1e5
 SCAN_LOG_RANGE = 150 * np.log(10.0)
 SCAN_MAX_SEGMENT = 2048
 SCAN_MIN_SEGMENT = 256
-#: Samples per scan segment (the work arrays of one segment fit in a core's L2 cache), at most;
-#: fewer when the segment's output product would otherwise run on several BLAS threads
-#: (:func:`msg_tools.blas.single_thread_rows`: threads cost 2-3x on these products), but not
-#: fewer than ``SCAN_MIN_BLAS_ROWS``.
+#: Samples per scan segment (the work arrays of one segment fit in a core's L2 cache).
 SCAN_SEGMENT = 1024
-SCAN_MIN_BLAS_ROWS = 64
 #: Longest block whose work arrays a simulator keeps for the next block.
 SCRATCH_MAX_ROWS = 65536
 

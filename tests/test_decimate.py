@@ -170,13 +170,21 @@ def test_viewer_rows_equal_rosbags_serialization():
 
 
 def test_sim_clock_log_times_of_many_equal_one_by_one():
+    """log_times against the rule written out message by message: each log time is its own
+    simulation time, or 1 ns after the topic's previous one when that is not earlier.
+    """
     from msg_tools.sim_clock import SimClockStamper
     rng = np.random.default_rng(9)
-    one, many = SimClockStamper(), SimClockStamper()
+    many = SimClockStamper()
+    last, now = None, 0
     for _ in range(20):
         sim = np.sort(rng.integers(0, 10 ** 6, size=int(rng.integers(0, 30))))
         if rng.random() < 0.3:
             sim = sim[::-1].copy()          # behind, repeated
-        expected = [one.log_time('/x', int(v)) for v in sim]
+        expected = []
+        for v in sim.tolist():
+            now = max(now, v)
+            last = v if last is None or v > last else last + 1
+            expected.append(last)
         assert many.log_times('/x', sim).tolist() == expected
-        assert many.now_ns == one.now_ns
+        assert many.now_ns == now
